@@ -1,0 +1,65 @@
+"""The `graspexp` command line. Each command parses its options, loads configuration and calls
+one function; GraspexpError becomes one line on stderr and exit status 2."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from graspexp.errors import GraspexpError
+
+app = typer.Typer(
+    name="graspexp",
+    help="Learning grasp affordance densities in a MuJoCo simulation (Detry et al.).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+density_app = typer.Typer(help="Build, inspect and draw grasp densities.", no_args_is_help=True)
+app.add_typer(density_app, name="density")
+
+
+def _echo(text: str) -> None:
+    typer.echo(text)
+
+
+@density_app.command("demo")
+def density_demo(
+    out: Path = typer.Option(Path("runs/demo"), help="Folder for the picture and the density."),
+    seed: int = typer.Option(0, help="Seed of the random particles and samples."),
+) -> None:
+    """Build a small density, sample and evaluate it, and draw a 2-D slice (paper, Figure 3)."""
+    from graspexp.density_demo import run_demo
+
+    for line in run_demo(out, seed):
+        _echo(line)
+
+
+def main() -> None:
+    """Console entry point: typed errors become one line and exit status 2."""
+    try:
+        app(standalone_mode=False)
+    except GraspexpError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # click's usage errors arrive here with standalone_mode=False
+        import click
+
+        if isinstance(exc, click.exceptions.Exit):
+            sys.exit(exc.exit_code)
+        if isinstance(exc, click.ClickException):
+            exc.show()
+            sys.exit(2)
+        raise
+
+
+if __name__ == "__main__":
+    main()
