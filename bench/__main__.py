@@ -9,12 +9,13 @@ import bench
 
 
 def main(argv: list[str]) -> None:
-    names = sorted(m.name for m in pkgutil.iter_modules(bench.__path__) if m.name.startswith("bench_"))
+    modules = pkgutil.iter_modules(bench.__path__)
+    names = sorted(m.name for m in modules if m.name.startswith("bench_"))
     wanted = [f"bench_{a}" if not a.startswith("bench_") else a for a in argv]
     for name in wanted or names:
         if name not in names:
             sys.exit(f"error: no benchmark {name!r}; have: {', '.join(names)}")
-        print(f"== {name[len('bench_'):]} ==", flush=True)
+        print(f"== {name[len('bench_') :]} ==", flush=True)
         t0 = time.perf_counter()
         importlib.import_module(f"bench.{name}").main()
         print(f"   ({time.perf_counter() - t0:.1f} s)\n", flush=True)

@@ -38,27 +38,18 @@ def density_demo(
 
 
 def main() -> None:
-    """Console entry point: typed errors become one line and exit status 2."""
+    """Console entry point: typed errors become one line and exit status 2.
+
+    Typer's standalone mode already prints usage errors in one block with exit status 2.
+    """
     try:
-        app(standalone_mode=False)
+        app()
     except GraspexpError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(2)
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        sys.exit(130)
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         sys.exit(130)
-    except Exception as exc:  # click's usage errors arrive here with standalone_mode=False
-        import click
-
-        if isinstance(exc, click.exceptions.Exit):
-            sys.exit(exc.exit_code)
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            sys.exit(2)
-        raise
 
 
 if __name__ == "__main__":

@@ -60,7 +60,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:
-    """A copy of `data` with each 'a.b=value' override set; unknown keys are caught by validation."""
+    """A copy of `data` with each 'a.b=value' override set (unknown keys fail validation)."""
     import copy
 
     out = copy.deepcopy(data)
@@ -79,7 +79,7 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]
 
 
 def validate(model: type[M], data: dict[str, Any], source: str | Path) -> M:
-    """model(**data), with pydantic's errors turned into one ConfigError line naming key and file."""
+    """model(**data); pydantic's errors become one ConfigError line naming key and file."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:

@@ -141,9 +141,10 @@ def quat_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle in radians, in [0, pi], of the rotation between a and b (...): sign-invariant."""
     a = quat_normalize(a)
     b = quat_normalize(b)
-    # 2*atan2(|a - b'|, |a + b'|) with b' the nearer sign of b is exact near 0 and pi, unlike acos.
+    # With b' the nearer sign of b, the quaternions are phi = theta/2 apart on S^3 and
+    # atan2(|a - b'|, |a + b'|) = phi/2: exact near 0 and pi, unlike acos(|a.b|).
     bb = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -b, b)
-    return 2.0 * np.arctan2(np.linalg.norm(a - bb, axis=-1), np.linalg.norm(a + bb, axis=-1))
+    return 4.0 * np.arctan2(np.linalg.norm(a - bb, axis=-1), np.linalg.norm(a + bb, axis=-1))
 
 
 def random_quaternions(n: int | tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
