@@ -1,0 +1,143 @@
+"""The planner on a small arm of its own: what it calls a collision, and that its paths are free.
+
+The links are boxes: MuJoCo's capsule-box test misses a capsule that crosses a box entirely.
+"""
+
+import mujoco
+import numpy as np
+import pytest
+
+from graspexp.errors import PlanningError
+from graspexp.planner import Planner
+from graspexp.se3 import Pose
+
+ARM = """
+<mujoco>
+  <compiler angle="radian" inertiafromgeom="true"/>
+  <default><geom mass="0.1"/><joint armature="0.01"/></default>
+  <worldbody>
+    <geom name="floor" type="box" size="2 2 0.05" pos="0 0 -0.05"/>
+    <body name="base" pos="0 0 0">
+      <geom type="cylinder" size="0.06 0.1" pos="0 0 0.1"/>
+      <body name="l1" pos="0 0 0.2">
+        <joint name="joint1" axis="0 0 1" range="-3 3"/>
+        <geom type="sphere" size="0.03" contype="0" conaffinity="0"/>
+        <body name="l2">
+          <joint name="joint2" axis="0 1 0" range="-2 2"/>
+          <geom type="box" pos="0.15 0 0" size="0.15 0.03 0.03"/>
+          <body name="l3" pos="0.3 0 0">
+            <joint name="joint3" axis="0 1 0" range="-3.1 3.1"/>
+            <geom type="box" pos="0.125 0 0" size="0.12 0.025 0.025"/>
+            <body name="l4" pos="0.25 0 0">
+              <joint name="joint4" axis="1 0 0" range="-3 3"/>
+              <geom type="sphere" size="0.02" contype="0" conaffinity="0"/>
+              <body name="l5">
+                <joint name="joint5" axis="0 1 0" range="-2 2"/>
+                <geom type="sphere" size="0.02" contype="0" conaffinity="0"/>
+                <body name="l6">
+                  <joint name="joint6" axis="1 0 0" range="-3 3"/>
+                  <geom type="box" size="0.05 0.03 0.03" pos="0.08 0 0"/>
+                  <body name="finger" pos="0.1 0 0">
+                    <joint name="finger_left" type="slide" axis="0 1 0" range="0 0.035"/>
+                    <geom type="box" size="0.02 0.005 0.01"/>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+    <body name="object" pos="2 2 0.1">
+      <freejoint name="object_free"/>
+      <geom name="object_hull_0" type="box" size="0.05 0.05 0.4"/>
+    </body>
+  </worldbody>
+  <contact><exclude body1="base" body2="l2"/></contact>
+</mujoco>
+"""
+
+FLAT = np.zeros(6)  # the arm stretched out horizontally along +x, 0.2 m above the floor
+
+
+@pytest.fixture
+def model():
+    return mujoco.MjModel.from_xml_string(ARM)
+
+
+def far_object():
+    return Pose(np.array([2.0, 2.0, 0.4]), np.array([1.0, 0, 0, 0]))
+
+
+def test_collision_classes(model):
+    p = Planner(model, floor_drop=0.0)
+    p.set_object_pose(far_object())
+    assert p.collision(FLAT) is None
+    down = FLAT.copy()
+    down[1] = 1.2  # shoulder pitched down: the forearm hits the floor
+    assert p.collision(down) == "floor"
+    # The object moved into the arm's way.
+    p.set_object_pose(Pose(np.array([0.4, 0.0, 0.4]), np.array([1.0, 0, 0, 0])))
+    assert p.collision(FLAT) == "object"
+    folded = FLAT.copy()
+    folded[2] = -3.0  # forearm folded back over the upper arm
+    p.set_object_pose(far_object())
+    assert p.collision(folded) == "self"
+
+
+def test_lowered_floor_admits_shallow_penetration(model):
+    strict = Planner(model, floor_drop=0.0)
+    lenient = Planner(model, floor_drop=0.03)
+    for p in (strict, lenient):
+        p.set_object_pose(far_object())
+    verdicts = []
+    for pitch in np.linspace(0.2, 0.6, 41):  # the hand dips deeper and deeper into the floor
+        q = FLAT.copy()
+        q[1] = pitch
+        verdicts.append((strict.collision(q), lenient.collision(q)))
+    assert (None, None) in verdicts  # high enough for both
+    assert ("floor", None) in verdicts  # in the foam, above the planner's floor
+    assert verdicts[-1] == ("floor", "floor")  # below both
+    assert (None, "floor") not in verdicts
+    # The scene's model itself is untouched.
+    assert model.geom_pos[model.geom("floor").id, 2] == pytest.approx(-0.05)
+
+
+def test_rrt_connect_path_avoids_the_object(model):
+    p = Planner(model, floor_drop=0.0, time_limit=2.0)
+    # A tall post on the arc that joint1 sweeps from -1 to +1 radians.
+    p.set_object_pose(Pose(np.array([0.5, 0.0, 0.4]), np.array([1.0, 0, 0, 0])))
+    start = FLAT.copy()
+    start[0] = -1.0
+    goal = FLAT.copy()
+    goal[0] = 1.0
+    assert p.segment_collision(start, goal) == "object"
+    res = p.plan(start, goal, seed=3)
+    assert res.ok, res
+    assert len(res.path) > 2
+    np.testing.assert_allclose(res.path[0], start)
+    np.testing.assert_allclose(res.path[-1], goal)
+    for a, b in zip(res.path[:-1], res.path[1:], strict=True):
+        assert p.segment_collision(a, b) is None
+    again = p.plan(start, goal, seed=3)
+    np.testing.assert_allclose(again.path, res.path)
+
+
+def test_plan_grasp_rejects_grasp_and_approach(model):
+    p = Planner(model, floor_drop=0.0)
+    p.set_object_pose(far_object())
+    grasp = FLAT.copy()
+    grasp[1] = 1.2
+    res = p.plan_grasp(FLAT, FLAT, grasp)
+    assert (res.status, res.where) == ("collision_floor", "grasp")
+    assert res.path is None
+    ok = p.plan_grasp(FLAT, FLAT, FLAT)
+    assert ok.ok and ok.where is None
+
+
+def test_goal_outside_limits_is_an_error(model):
+    p = Planner(model)
+    goal = FLAT.copy()
+    goal[0] = 4.0
+    with pytest.raises(PlanningError, match="joint limits"):
+        p.plan(FLAT, goal)
