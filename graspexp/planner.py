@@ -35,7 +35,8 @@ class PlanResult:
 
     status: one of PLAN_STATUSES. path: (k, 6) joint waypoints from start to goal (radians),
     None unless status == 'ok'. where: which part was rejected ('grasp', 'approach',
-    'pregrasp' or 'path'; 'goal' from `plan`), None when ok. planning_s: wall time. checks: validity checks made.
+    'pregrasp' or 'path'; 'goal' from `plan`), None when ok. planning_s: wall time (s).
+    checks: validity checks made.
     """
 
     status: str
@@ -54,7 +55,7 @@ class PlanResult:
             "where": self.where,
             "planning_s": self.planning_s,
             "checks": self.checks,
-            "waypoints": None if self.path is None else int(len(self.path)),
+            "waypoints": None if self.path is None else len(self.path),
         }
 
 
