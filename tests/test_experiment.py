@@ -1,0 +1,111 @@
+"""The experiment loop with a stand-in robot: quotas, seeds, workers, kill and resume."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from graspexp import experiment
+from graspexp.errors import ConfigError, GraspexpError
+from graspexp.experiment import RunSpec, trial_seed
+from graspexp.log import read_trials
+
+HERE = Path(__file__).parent
+
+
+def spec(tmp_path, **kw):
+    args = dict(object="pan", mode="initial", run_dir=tmp_path / "run", density_path=None, seed=7,
+                workers=1, max_trials=500, successes=6, runner="fake_runner:make")  # fmt: skip
+    args.update(kw)
+    return RunSpec(**args)
+
+
+def test_run_meets_quota_and_summary_matches_log(tmp_path):
+    s = spec(tmp_path)
+    summary = experiment.run(s, progress=False)
+    records = read_trials(s.log_path)
+    assert [r["trial"] for r in records] == list(range(len(records)))
+    assert summary["s"] == 6 == sum(r["outcome"] == "s" for r in records)
+    assert records[-1]["outcome"] == "s"  # the run stops at the quota's last success
+    for key in ("e_r", "e_p", "ignored"):
+        assert summary[key] == sum(r["outcome"] == key for r in records)
+    assert summary["trials"] == len(records) == summary["trials_this_session"]
+    assert summary["quota_met"] is True
+    assert [r["seed"] for r in records] == [trial_seed(7, 0, k) for k in range(len(records))]
+    assert json.loads(s.summary_path.read_text()) == summary
+    assert summary["timing"]["physics_s"] == pytest.approx(0.01 * len(records))
+
+
+def test_trial_quota_counts_only_counted_trials(tmp_path):
+    s = spec(tmp_path, mode="best_achievable", successes=None, trials=9)
+    summary = experiment.run(s, progress=False)
+    assert summary["s"] + summary["e_r"] + summary["e_p"] == 9
+
+
+def test_workers_are_reproducible(tmp_path):
+    def outcomes(run_dir):
+        s = spec(tmp_path, run_dir=run_dir, workers=2, successes=8)
+        experiment.run(s, progress=False)
+        recs = read_trials(s.log_path)
+        return sorted((r["worker"], r["worker_trial"], r["seed"], r["outcome"]) for r in recs)
+
+    a = outcomes(tmp_path / "a")
+    assert a == outcomes(tmp_path / "b")
+    per_worker = Counter(w for w, _, _, o in a if o == "s")
+    assert per_worker == {0: 4, 1: 4}
+
+
+def test_existing_log_needs_resume_and_bad_quotas_are_refused(tmp_path):
+    s = spec(tmp_path)
+    experiment.run(s, progress=False)
+    with pytest.raises(GraspexpError, match="--resume"):
+        experiment.run(s, progress=False)
+    with pytest.raises(ConfigError, match="impossible quota"):
+        spec(tmp_path, successes=50, max_trials=10)
+    with pytest.raises(ConfigError, match="exactly one quota"):
+        spec(tmp_path, trials=3)
+    with pytest.raises(ConfigError, match="mode"):
+        spec(tmp_path, mode="explore")
+
+
+def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
+    run_dir = tmp_path / "run"
+    code = (
+        "from pathlib import Path; from graspexp import experiment; "
+        "experiment.run(experiment.RunSpec(object='pan', mode='initial', "
+        f"run_dir=Path({str(run_dir)!r}), density_path=None, seed=3, workers=2, max_trials=400, successes=30, "
+        "runner='fake_runner:make'), progress=False)"
+    )
+    env = {**os.environ, "PYTHONPATH": f"{HERE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+           "FAKE_RUNNER_DELAY": "0.02"}  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True)
+    log = run_dir / "trials.mcap"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if log.exists() and len(read_trials(log)) >= 10:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the main process and its workers, like kill -9
+    proc.wait()
+    before = read_trials(log)
+    assert 10 <= len(before) and sum(r["outcome"] == "s" for r in before) < 30
+
+    s = RunSpec(object="pan", mode="initial", run_dir=run_dir, density_path=None, seed=3,
+                workers=2, max_trials=400, successes=30, runner="fake_runner:make")  # fmt: skip
+    summary = experiment.run(s, resume=True, progress=False)
+    after = read_trials(log)
+    assert after[: len(before)] == before
+    assert [r["trial"] for r in after] == list(range(len(after)))
+    keys = [(r["worker"], r["worker_trial"]) for r in after]
+    assert len(set(keys)) == len(keys)
+    for w in (0, 1):
+        ks = sorted(k for ww, k in keys if ww == w)
+        assert ks == list(range(len(ks)))
+    assert summary["s"] == 30 and summary["trials"] == len(after)
+    assert all(r["seed"] == trial_seed(3, r["worker"], r["worker_trial"]) for r in after)
