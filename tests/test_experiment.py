@@ -79,7 +79,8 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
     code = (
         "from pathlib import Path; from graspexp import experiment; "
         "experiment.run(experiment.RunSpec(object='pan', mode='initial', "
-        f"run_dir=Path({str(run_dir)!r}), density_path=None, seed=3, workers=2, max_trials=400, successes=30, "
+        f"run_dir=Path({str(run_dir)!r}), density_path=None, seed=3, workers=2, "
+        "max_trials=400, successes=30, "
         "runner='fake_runner:make'), progress=False)"
     )
     env = {**os.environ, "PYTHONPATH": f"{HERE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
