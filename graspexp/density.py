@@ -60,6 +60,7 @@ CUTOFF_RELATIVE_ERROR = 1e-3
 
 _KNN_FALLBACK = 16
 _QUERY_CHUNK = 50_000
+_MAX_PAIRS = 10_000_000
 _MIN_QUAT_NORM = 1e-9
 
 
@@ -153,7 +154,8 @@ def _unit_quaternions(q: np.ndarray, name: str) -> np.ndarray:
     if np.any(norm < _MIN_QUAT_NORM):
         bad = np.argwhere(norm[..., 0] < _MIN_QUAT_NORM)[0]
         raise DensityError(
-            f"{name} must be non-zero quaternions; entry {tuple(int(i) for i in bad)} has norm 0"
+            f"{name} must be non-zero quaternions; entry {tuple(int(i) for i in bad)} has norm "
+            f"{float(norm[tuple(bad)][0]):.3g}"
         )
     # Rows already unit to rounding are kept bit for bit, so save/load round trips are exact.
     return np.where(np.abs(norm - 1.0) <= 1e-12, q, q / norm)
@@ -185,8 +187,10 @@ class _GaussianSum:
         """sum over the centres within `radius` of each row of z (m, dim) -> (m,)."""
         m = z.shape[0]
         out = np.zeros(m)
-        for a in range(0, m, _QUERY_CHUNK):
-            zc = z[a : a + _QUERY_CHUNK]
+        # At most chunk * N pairs per chunk (16 bytes each), even if every centre is in reach.
+        chunk = max(256, min(_QUERY_CHUNK, _MAX_PAIRS // self.tree.n))
+        for a in range(0, m, chunk):
+            zc = z[a : a + chunk]
             qtree = cKDTree(zc, leafsize=32, balanced_tree=False, compact_nodes=False)
             pairs = qtree.sparse_distance_matrix(self.tree, radius, output_type="ndarray")
             if pairs.size:
