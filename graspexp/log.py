@@ -102,8 +102,13 @@ def _num(desc: str = "") -> dict:
 
 
 def _vec(n: int, desc: str) -> dict:
-    return {"type": "array", "items": {"type": "number"}, "minItems": n, "maxItems": n,
-            "description": desc}  # fmt: skip
+    return {
+        "type": "array",
+        "items": {"type": "number"},
+        "minItems": n,
+        "maxItems": n,
+        "description": desc,
+    }
 
 
 _TIME = {
@@ -557,8 +562,10 @@ class TrialLog:
             if arr.ndim == 3 and arr.shape[2] == 3 and arr.dtype == np.uint8:
                 arr = arr[..., ::-1]  # RGB -> OpenCV's BGR
             elif not (arr.ndim == 2 and arr.dtype in (np.uint8, np.uint16)):
-                raise ValueError(f"image of shape {arr.shape} and {arr.dtype}: expected (h, w, 3)"
-                                 " uint8 or (h, w) uint8/uint16")  # fmt: skip
+                raise ValueError(
+                    f"image of shape {arr.shape} and {arr.dtype}: expected (h, w, 3)"
+                    " uint8 or (h, w) uint8/uint16"
+                )
             ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr))
             if not ok:
                 raise ValueError("PNG encoding failed")
