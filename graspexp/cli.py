@@ -37,6 +37,20 @@ def density_demo(
         _echo(line)
 
 
+@app.command("replay")
+def replay_cmd(
+    log: Path = typer.Argument(..., metavar="LOG.mcap", help="A run's trials.mcap."),
+    out: Path = typer.Option(None, "--out", help="Rerun recording to write (default LOG.rrd)."),
+    spawn: bool = typer.Option(False, "--spawn", help="Open a Rerun viewer instead."),
+    mesh: bool = typer.Option(True, "--mesh/--no-mesh", help="Draw the object's mesh."),
+) -> None:
+    """Replay a log in Rerun: robot links, object (true, estimated), grasp, F/T, FSM state."""
+    from graspexp.replay import replay
+
+    for line in replay(log, out, spawn=spawn, mesh=mesh).lines():
+        typer.echo(line)
+
+
 def main() -> None:
     """Console entry point: typed errors become one line and exit status 2.
 
