@@ -1,0 +1,535 @@
+"""3-D edge descriptors from a stereo pair, in the spirit of the paper's ECV descriptors (§4.3).
+
+Pipeline (all on the rectified pair, see camera.StereoCalibration):
+
+1. 2-D edges: Canny on the grey image; each edge pixel gets a sub-pixel position along its
+   gradient (parabola through the gradient magnitude), a unit normal n (the gradient
+   direction, towards the brighter side) and the colours sampled `colour_offset_px` pixels on
+   either side along +n and -n.
+2. Stereo matching along epipolar lines (rectified rows): a left edge pixel is matched to the
+   right edge pixels of the same row within the disparity range, with the same polarity, a
+   similar normal and similar side colours; the best one must be clearly better than the
+   second best. Edges nearly parallel to the rows (ambiguous along the epipolar line) are
+   skipped.
+3. Triangulation: depth Z = f b / d. The 3-D tangent is the intersection of the two planes
+   back-projected from the left and the right 2-D edge lines, t = (K^T l_L) x (K^T l_R).
+4. Descriptors: edge points are pooled in voxels of `voxel` metres; each voxel gives one
+   descriptor: the mean position, the principal direction of the tangents (structure tensor)
+   and the mean colours. Voxels with too few points or inconsistent tangents are dropped.
+
+Floor removal uses the floor plane (known from the world calibration: z = 0; or fitted with
+RANSAC by `fit_plane_ransac`) and never the object's pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from graspexp.vision.camera import StereoCalibration
+
+__all__ = [
+    "Descriptors",
+    "EdgeParams",
+    "Edges2D",
+    "detect_edges",
+    "extract_descriptors",
+    "fit_plane_ransac",
+    "floor_mask",
+    "match_stereo",
+]
+
+
+@dataclass(frozen=True)
+class EdgeParams:
+    """Settings of edge detection, stereo matching and descriptor pooling (pixels, metres)."""
+
+    canny_low: float = 20.0
+    canny_high: float = 60.0
+    colour_offset_px: float = 3.0
+    min_chain: int = 12  # connected edge chains shorter than this (pixels) are texture specks
+    min_row_angle_deg: float = 15.0  # edges closer than this to the epipolar rows are skipped
+    max_normal_diff_deg: float = 20.0
+    max_colour_diff: float = 0.12  # mean absolute difference, colours in [0, 1]
+    uniqueness: float = 0.7  # best cost < uniqueness * second best
+    min_depth: float = 0.25
+    max_depth: float = 2.0
+    voxel: float = 0.004
+    min_points: int = 2
+    min_linearity: float = 0.8
+    half_window: int = 8  # pixels each side along the 2-D edge for the disparity line fit
+    max_disparity_residual: float = 0.6  # px from the window's median
+    min_support: int = 5  # matched pixels needed in the window
+    floor_band: float = 0.003  # descriptors below this height (m) are floor
+    floor_tolerance_px: float = 1.5  # edge pixels this close to the floor's disparity are floor
+    max_object_height: float = 0.30  # m above the floor: the top of the disparity search
+    workspace: tuple[float, float, float, float] | None = (0.15, 0.75, -0.40, 0.40)
+    # (x_min, x_max, y_min, y_max) world metres: edges outside its image are ignored
+
+
+class Edges2D(NamedTuple):
+    """Edge pixels of one rectified image: n of them."""
+
+    x: np.ndarray  # (n,) sub-pixel column
+    y: np.ndarray  # (n,) row (integer valued, the epipolar line)
+    normal: np.ndarray  # (n, 2) unit gradient direction (towards brighter)
+    colours: np.ndarray  # (n, 2, 3) colours in [0, 1] on the +normal and -normal sides
+
+
+class Descriptors(NamedTuple):
+    """3-D edge descriptors in some frame (world for a scene, object for a model).
+
+    positions (n, 3) metres; tangents (n, 3) unit, sign arbitrary; colours (n, 2, 3) in [0, 1],
+    the two sides of the edge (their order is view-dependent: compare both pairings).
+    """
+
+    positions: np.ndarray
+    tangents: np.ndarray
+    colours: np.ndarray
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return int(self.positions.shape[0])
+
+    def select(self, mask: np.ndarray) -> Descriptors:
+        return Descriptors(self.positions[mask], self.tangents[mask], self.colours[mask])
+
+    def transformed(self, rotation: np.ndarray, translation: np.ndarray) -> Descriptors:
+        """Descriptors mapped by x -> R x + t (R (3, 3), t (3,))."""
+        return Descriptors(
+            self.positions @ rotation.T + translation, self.tangents @ rotation.T, self.colours
+        )
+
+    @staticmethod
+    def concatenate(items: list[Descriptors]) -> Descriptors:
+        if not items:
+            return Descriptors(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 2, 3)))
+        return Descriptors(
+            np.concatenate([d.positions for d in items]),
+            np.concatenate([d.tangents for d in items]),
+            np.concatenate([d.colours for d in items]),
+        )
+
+    def save(self, path) -> None:
+        np.savez_compressed(
+            path, positions=self.positions, tangents=self.tangents, colours=self.colours
+        )
+
+    @classmethod
+    def load(cls, path) -> Descriptors:
+        with np.load(path) as z:
+            return cls(z["positions"], z["tangents"], z["colours"])
+
+
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """img (h, w) or (h, w, c) sampled at float coordinates (n,), clamped to the border."""
+    h, w = img.shape[:2]
+    x = np.clip(x, 0.0, w - 1.001)
+    y = np.clip(y, 0.0, h - 1.001)
+    x0 = x.astype(np.int32)
+    y0 = y.astype(np.int32)
+    fx = x - x0
+    fy = y - y0
+    if img.ndim == 3:
+        fx = fx[:, None]
+        fy = fy[:, None]
+    a = img[y0, x0]
+    b = img[y0, x0 + 1]
+    c = img[y0 + 1, x0]
+    d = img[y0 + 1, x0 + 1]
+    return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+
+
+def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams()) -> Edges2D:
+    """Edge pixels of an RGB image (h, w, 3) uint8, with sub-pixel columns (see module doc)."""
+    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    edges = cv2.Canny(grey, params.canny_low, params.canny_high, L2gradient=True)
+    g = cv2.GaussianBlur(grey, (3, 3), 0).astype(np.float32)
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    mag = np.sqrt(gx * gx + gy * gy)
+    _h, _w = grey.shape
+    border = int(np.ceil(params.colour_offset_px)) + 2
+    edges[:border] = 0
+    edges[-border:] = 0
+    edges[:, :border] = 0
+    edges[:, -border:] = 0
+    if params.min_chain > 1:
+        _n_cc, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
+        small = stats[:, cv2.CC_STAT_AREA] < params.min_chain
+        small[0] = False
+        edges[small[labels]] = 0
+    ys, xs = np.nonzero(edges)
+    ngx = gx[ys, xs]
+    ngy = gy[ys, xs]
+    m0 = mag[ys, xs]
+    keep = m0 > 1e-3
+    ys, xs, ngx, ngy, m0 = ys[keep], xs[keep], ngx[keep], ngy[keep], m0[keep]
+    nx = ngx / m0
+    ny = ngy / m0
+    row_sin = np.sin(np.radians(params.min_row_angle_deg))
+    keep = np.abs(nx) > row_sin
+    ys, xs, nx, ny, m0 = ys[keep], xs[keep], nx[keep], ny[keep], m0[keep]
+    xf = xs.astype(float)
+    yf = ys.astype(float)
+    mp = _bilinear(mag, xf + nx, yf + ny)
+    mm = _bilinear(mag, xf - nx, yf - ny)
+    denom = mp - 2.0 * m0 + mm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        delta = np.where(denom < -1e-6, 0.5 * (mm - mp) / denom, 0.0)
+    delta = np.clip(delta, -0.75, 0.75)
+    # The edge line n . (q - (p + delta n)) = 0 crosses row y at x = px + delta / nx.
+    x_sub = xf + delta / nx
+    rgb = image.astype(np.float32) * (1.0 / 255.0)
+    k = params.colour_offset_px
+    c_plus = _bilinear(rgb, xf + k * nx, yf + k * ny)
+    c_minus = _bilinear(rgb, xf - k * nx, yf - k * ny)
+    return Edges2D(
+        x_sub, ys.astype(np.int32), np.stack([nx, ny], 1), np.stack([c_plus, c_minus], 1)
+    )
+
+
+def _row_candidates(
+    query_x: np.ndarray,
+    query_y: np.ndarray,
+    lo_x: np.ndarray,
+    hi_x: np.ndarray,
+    target: Edges2D,
+    k: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Up to k target edge pixels on the query's row with column in [lo_x, hi_x].
+
+    Returns indices (n, k) into `target` and a validity mask (n, k).
+    """
+    big = 1 << 14
+    n = len(query_x)
+    if len(target.x) == 0 or n == 0:
+        return np.zeros((n, k), int), np.zeros((n, k), bool)
+    key = target.y.astype(np.float64) * big + target.x
+    order = np.argsort(key, kind="stable")
+    key_sorted = key[order]
+    row = query_y.astype(np.float64) * big
+    lo = np.searchsorted(key_sorted, row + lo_x, side="left")
+    hi = np.searchsorted(key_sorted, row + hi_x, side="right")
+    cand = lo[:, None] + np.arange(k)[None, :]
+    valid = cand < hi[:, None]
+    cand = np.minimum(cand, len(key_sorted) - 1)
+    return order[cand], valid
+
+
+def _similar(a: Edges2D, ia: np.ndarray, b: Edges2D, ib: np.ndarray, params: EdgeParams):
+    """Normal cosine and colour difference of edge pixels a[ia] against b[ib] (ib (n, k))."""
+    cos_n = np.sum(a.normal[ia][:, None, :] * b.normal[ib], axis=-1)
+    col = np.mean(np.abs(a.colours[ia][:, None] - b.colours[ib]), axis=(-1, -2))
+    ok = (cos_n > np.cos(np.radians(params.max_normal_diff_deg))) & (col < params.max_colour_diff)
+    return cos_n, col, ok
+
+
+def match_stereo(
+    left: Edges2D,
+    right: Edges2D,
+    d_min: np.ndarray,
+    d_max: np.ndarray,
+    params: EdgeParams = EdgeParams(),
+    max_candidates: int = 24,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Match left edge pixels to right ones along rows (rectified pair).
+
+    d_min, d_max (nl,) bound the disparity x_l - x_r (pixels) of each left pixel. The best
+    candidate (same polarity, similar normal and colours) must beat the second best (other
+    than the neighbouring pixels of the same edge) by the uniqueness ratio. Returns left
+    indices (m,), right indices (m,) and the matching costs (m,).
+    """
+    nl = len(left.x)
+    if nl == 0 or len(right.x) == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    ridx, valid = _row_candidates(
+        left.x,
+        left.y,
+        left.x - np.asarray(d_max),
+        left.x - np.asarray(d_min),
+        right,
+        max_candidates,
+    )
+    all_idx = np.arange(nl)
+    cos_n, col, ok = _similar(left, all_idx, right, ridx, params)
+    valid &= ok
+    cost = np.where(valid, col + 0.5 * (1.0 - cos_n), np.inf)
+    best = np.argmin(cost, axis=1)
+    c1 = cost[all_idx, best]
+    rbest = ridx[all_idx, best]
+    near = np.abs(right.x[ridx] - right.x[rbest][:, None]) < 1.5
+    c2 = np.min(np.where(near, np.inf, cost), axis=1)
+    keep = np.isfinite(c1) & (c1 + 0.01 < params.uniqueness * (c2 + 0.01))
+    li = all_idx[keep]
+    ri = rbest[keep]
+    cc = c1[keep]
+    return li, ri, cc
+
+
+def _plane_disparity(
+    stereo: StereoCalibration, x: np.ndarray, y: np.ndarray, height: float
+) -> np.ndarray:
+    """Disparity (n,) of the horizontal world plane z = height seen at left pixels (x, y)."""
+    rot, centre = stereo.rect_to_world
+    f = stereo.Kr[0, 0]
+    ray = np.stack(
+        [(x - stereo.Kr[0, 2]) / f, (y - stereo.Kr[1, 2]) / stereo.Kr[1, 1], np.ones_like(x)],
+        1,
+    )
+    nr = rot[2]  # world z in rectified coordinates: z_w = nr . X_r + centre_z
+    c = height - centre[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = f * stereo.baseline * (ray @ nr) / c
+    return d
+
+
+def _floor_edges(
+    query: Edges2D, target: Edges2D, disparity: np.ndarray, params: EdgeParams
+) -> np.ndarray:
+    """True (n,) for query pixels with a similar target pixel at the floor's disparity.
+
+    `disparity` is the signed column shift from the query to the target image (n,).
+    """
+    tol = params.floor_tolerance_px
+    x_t = query.x + disparity
+    idx, valid = _row_candidates(query.x, query.y, x_t - tol, x_t + tol, target, 4)
+    _cos, _col, ok = _similar(query, np.arange(len(query.x)), target, idx, params)
+    return np.any(valid & ok, axis=1)
+
+
+def _pool(
+    points: np.ndarray, tangents: np.ndarray, colours: np.ndarray, params: EdgeParams
+) -> Descriptors:
+    """One descriptor per occupied voxel: mean position, principal direction of the tangents
+    (eigenvector of the mean t t^T, so tangent signs do not matter) and mean colours. Voxels
+    with fewer than `min_points` points or tangents that disagree (largest eigenvalue below
+    `min_linearity`) are dropped."""
+    if len(points) == 0:
+        return Descriptors.concatenate([])
+    keys = np.floor(points / params.voxel).astype(np.int64)
+    keys -= keys.min(axis=0)
+    dims = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    uniq, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    n = len(uniq)
+
+    def bmean(v: np.ndarray) -> np.ndarray:
+        return np.bincount(inv, weights=v, minlength=n) / counts
+
+    pos = np.stack([bmean(points[:, i]) for i in range(3)], 1)
+    tt = np.zeros((n, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            s = bmean(tangents[:, i] * tangents[:, j])
+            tt[:, i, j] = s
+            tt[:, j, i] = s
+    evals, evecs = np.linalg.eigh(tt)
+    col = np.stack([np.stack([bmean(colours[:, s, c]) for c in range(3)], 1) for s in range(2)], 1)
+    keep = (counts >= params.min_points) & (evals[:, 2] >= params.min_linearity)
+    return Descriptors(pos[keep], evecs[keep, :, 2], col[keep])
+
+
+def _fit_along_edges(
+    shape: tuple[int, int],
+    x: np.ndarray,
+    y: np.ndarray,
+    normal: np.ndarray,
+    disp: np.ndarray,
+    params: EdgeParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Line fit of disparity along each matched edge pixel's 2-D tangent.
+
+    For pixel i with 2-D tangent t = (-n_y, n_x), the disparities of matched pixels at
+    round(p_i + s t), |s| <= half_window, are fitted by d(s) = d0 + g s (least squares, then
+    refitted without the samples more than `max_disparity_residual` px off the line). Returns the
+    smoothed disparity d0 (n,), the slope g (n,) in px per px, and a mask (n,) of pixels with
+    enough support.
+    """
+    h, w = shape
+    dmap = np.full((h, w), np.nan, np.float32)
+    xi = np.clip(np.round(x).astype(np.int32), 0, w - 1)
+    dmap[y.astype(np.int32), xi] = disp
+    k = params.half_window
+    s = np.arange(-k, k + 1, dtype=float)
+    tx = -normal[:, 1]
+    ty = normal[:, 0]
+    sx = np.clip(np.round(x[:, None] + s[None] * tx[:, None]).astype(np.int32), 0, w - 1)
+    sy = np.clip(
+        np.round(y[:, None].astype(float) + s[None] * ty[:, None]).astype(np.int32), 0, h - 1
+    )
+    ds = dmap[sy, sx].astype(float)  # (n, 2k+1)
+    ok = np.isfinite(ds)
+    dz = np.where(ok, ds, 0.0)
+    for _ in range(3):
+        wgt = ok.astype(float)
+        cnt = ok.sum(axis=1)
+        sm = (wgt * s).sum(1) / np.maximum(cnt, 1)
+        dm = (wgt * dz).sum(1) / np.maximum(cnt, 1)
+        sxx = (wgt * (s - sm[:, None]) ** 2).sum(1)
+        sxd = (wgt * (s - sm[:, None]) * (dz - dm[:, None])).sum(1)
+        g = np.where(sxx > 1e-9, sxd / np.maximum(sxx, 1e-9), 0.0)
+        d0 = dm - g * sm
+        resid = np.abs(dz - (d0[:, None] + g[:, None] * s))
+        ok = np.isfinite(ds) & (resid < params.max_disparity_residual)
+    support = (cnt >= params.min_support) & (sxx > 1e-9)
+    return d0, g, support
+
+
+def _roi_mask(stereo: StereoCalibration, params: EdgeParams, floor: float | None):
+    """Rectangle (x0, y0, x1, y1) in rectified pixels covering the workspace, or None."""
+    if params.workspace is None:
+        return None
+    x0, x1, y0, y1 = params.workspace
+    z0 = 0.0 if floor is None else floor
+    corners = np.array(
+        [[x, y, z] for x in (x0, x1) for y in (y0, y1) for z in (z0, z0 + params.max_object_height)]
+    )
+    rot, centre = stereo.rect_to_world
+    pr = (corners - centre) @ rot  # world -> rectified: X_r = rot^T (X_w - c)
+    if np.any(pr[:, 2] <= 1e-6):
+        return None
+    uv = pr[:, :2] / pr[:, 2:3] * np.diag(stereo.Kr)[:2] + stereo.Kr[:2, 2]
+    return uv.min(axis=0), uv.max(axis=0)
+
+
+def _in_roi(e: Edges2D, roi, shift: float = 0.0) -> np.ndarray:
+    if roi is None:
+        return np.ones(len(e.x), bool)
+    (u0, v0), (u1, v1) = roi
+    return (e.x >= u0 - shift) & (e.x <= u1) & (e.y >= v0) & (e.y <= v1)
+
+
+def _subset(e: Edges2D, m: np.ndarray) -> Edges2D:
+    return Edges2D(e.x[m], e.y[m], e.normal[m], e.colours[m])
+
+
+def extract_descriptors(
+    stereo: StereoCalibration,
+    left_image: np.ndarray,
+    right_image: np.ndarray,
+    params: EdgeParams = EdgeParams(),
+    floor: float | None = 0.0,
+    return_points: bool = False,
+):
+    """3-D edge descriptors (world frame) of a stereo pair (RGB uint8 (h, w, 3) each).
+
+    `floor` is the height (m) of the horizontal floor plane from the world calibration: edge
+    pixels that match at the floor's disparity are floor texture and are dropped before
+    matching, and the disparity search spans the floor up to `max_object_height` above it.
+    With floor=None (no floor in view) the search spans min_depth..max_depth.
+
+    With `return_points`, also returns the triangulated edge points (m, 3) in the world and
+    their left-image pixels (m, 2) (in the original, unrectified left image), for drawing.
+    """
+    left_r, right_r = stereo.rectify(left_image, right_image)
+    el = detect_edges(left_r, params)
+    er = detect_edges(right_r, params)
+    roi = _roi_mask(stereo, params, floor)
+    f = stereo.Kr[0, 0]
+    cx, cy = stereo.Kr[0, 2], stereo.Kr[1, 2]
+    fb = f * stereo.baseline
+    if roi is not None:
+        el = _subset(el, _in_roi(el, roi))
+        er = _subset(er, _in_roi(er, roi, shift=fb / params.min_depth))
+    if floor is not None:
+        d_floor_l = _plane_disparity(stereo, el.x, el.y.astype(float), floor)
+        el = _subset(el, ~_floor_edges(el, er, -d_floor_l, params))
+        # For a right pixel at x_r the floor disparity solves d = a (x_r + d) + b y + e.
+        yr = er.y.astype(float)
+        d0 = _plane_disparity(stereo, er.x, yr, floor)
+        d1 = _plane_disparity(stereo, er.x + 1.0, yr, floor)
+        slope = d1 - d0
+        d_floor_r = d0 / (1.0 - slope)
+        er = _subset(er, ~_floor_edges(er, el, d_floor_r, params))
+        yl = el.y.astype(float)
+        d_min = _plane_disparity(stereo, el.x, yl, floor + params.floor_band)
+        d_max = _plane_disparity(stereo, el.x, yl, floor + params.max_object_height)
+        d_min = np.maximum(d_min, fb / params.max_depth)
+        d_max = np.minimum(np.where(d_max > 0, d_max, np.inf), fb / params.min_depth)
+    else:
+        d_min = np.full(len(el.x), fb / params.max_depth)
+        d_max = np.full(len(el.x), fb / params.min_depth)
+    li, ri, _cost = match_stereo(el, er, d_min, d_max, params)
+    xl = el.x[li]
+    yl = el.y[li].astype(float)
+    xr = er.x[ri]
+    nl = el.normal[li]
+    d0, g, good = _fit_along_edges(left_r.shape[:2], xl, yl, nl, xl - xr, params)
+    fy = stereo.Kr[1, 1]
+
+    def back_project(u: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+        zz = fb / np.maximum(d, 0.5)
+        return np.stack([(u - cx) * zz / f, (v - cy) * zz / fy, zz], 1)
+
+    good &= (d0 > 0.5) & (np.abs(g) * 2.0 < 0.5 * d0)
+    tx, ty = -nl[:, 1], nl[:, 0]
+    step = 2.0
+    pts = back_project(xl, yl, d0)
+    fwd = back_project(xl + step * tx, yl + step * ty, d0 + step * g)
+    bwd = back_project(xl - step * tx, yl - step * ty, d0 - step * g)
+    tan = fwd - bwd
+    tn = np.linalg.norm(tan, axis=1)
+    good &= tn > 1e-9
+    pts = pts[good]
+    tan = tan[good] / tn[good, None]
+    cols = el.colours[li][good]
+    rot, centre = stereo.rect_to_world
+    pts_w = pts @ rot.T + centre
+    desc = _pool(pts_w, tan @ rot.T, cols, params)
+    if not return_points:
+        return desc
+    pix = np.stack([xl[good], yl[good]], 1)
+    xr = xr[good]
+    if stereo.maps_left is not None:
+        uvw = (pts @ stereo.R1) @ stereo.left.K.T  # X_left = R1^T X_rect
+        pix = uvw[:, :2] / uvw[:, 2:3]
+    return desc, pts_w, pix
+
+
+def floor_mask(
+    desc: Descriptors,
+    plane: tuple[np.ndarray, float] = (np.array([0.0, 0.0, 1.0]), 0.0),
+    band: float = EdgeParams.floor_band,
+) -> np.ndarray:
+    """True (n,) for descriptors within `band` metres of the plane n . x = c (or below it)."""
+    normal, offset = plane
+    height = desc.positions @ np.asarray(normal, float) - offset
+    return height < band
+
+
+def fit_plane_ransac(
+    points: np.ndarray,
+    rng: np.random.Generator,
+    threshold: float = 0.002,
+    iterations: int = 200,
+    up: np.ndarray | None = None,
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Dominant plane of points (n, 3): unit normal (3,), offset c (n . x = c) and inlier mask.
+
+    With `up`, the normal is oriented to have a positive component along it. The winner of
+    RANSAC is refined by least squares on its inliers.
+    """
+    pts = np.asarray(points, float)
+    if len(pts) < 3:
+        raise ValueError("need at least 3 points to fit a plane")
+    idx = rng.integers(0, len(pts), size=(iterations, 3))
+    a, b, c = pts[idx[:, 0]], pts[idx[:, 1]], pts[idx[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    ln = np.linalg.norm(nrm, axis=1)
+    ok = ln > 1e-12
+    nrm = nrm[ok] / ln[ok, None]
+    off = np.sum(nrm * a[ok], axis=1)
+    counts = np.sum(np.abs(pts @ nrm.T - off) < threshold, axis=0)
+    k = int(np.argmax(counts))
+    inl = np.abs(pts @ nrm[k] - off[k]) < threshold
+    centroid = pts[inl].mean(axis=0)
+    _, _, vt = np.linalg.svd(pts[inl] - centroid, full_matrices=False)
+    normal = vt[2]
+    if up is not None and normal @ np.asarray(up, float) < 0:
+        normal = -normal
+    offset = float(normal @ centroid)
+    inl = np.abs(pts @ normal - offset) < threshold
+    return normal, offset, inl
