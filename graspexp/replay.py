@@ -75,12 +75,14 @@ class ReplaySummary:
     out: Path | None = None
     damage: str | None = None
     skipped: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
         where = f" to {self.out}" if self.out else ""
         out = [f"replayed {self.messages} messages of {self.trials} trials{where}"]
         if self.damage:
             out.append(f"warning: the log is damaged ({self.damage}); replayed what precedes it")
+        out.extend(f"note: {n}" for n in self.notes)
         for topic, n in sorted(self.skipped.items()):
             out.append(f"note: skipped {n} messages on {topic} (unknown schema)")
         return out
@@ -92,7 +94,8 @@ def _xyzw(pose: Pose) -> list[float]:
 
 
 def _object_mesh(header: dict) -> Any | None:
-    """The object's mesh (trimesh-like, object frame) named by the header, or None."""
+    """The object's mesh (trimesh-like: vertices (n, 3) m, faces (m, 3), object frame) named
+    by the header's object_config or object, or None when it cannot be loaded."""
     name = header.get("object_config") or header.get("object")
     if not name:
         return None
@@ -100,7 +103,7 @@ def _object_mesh(header: dict) -> Any | None:
         from graspexp.objects import load_object
 
         return load_object(name).mesh
-    except (ImportError, GraspexpError, AttributeError, OSError):
+    except (ImportError, GraspexpError, AttributeError, OSError, ValueError):
         return None
 
 
@@ -357,8 +360,11 @@ def replay(
     rec.send_recording_name(f"{info.header.get('object', '?')} {info.header.get('mode', '')}")
     starts = sorted((round(float(t.get("t_start_s", 0.0)) * 1e9), t["trial"]) for t in info.trials)
     conv = _Converter(rec, info.header, starts)
-    conv.static_scene(_object_mesh(info.header) if mesh else None)
+    object_mesh = _object_mesh(info.header) if mesh else None
+    conv.static_scene(object_mesh)
     summary = ReplaySummary(trials=len(info.trials), out=out, damage=info.damage)
+    if mesh and object_mesh is None:
+        summary.notes.append(f"no mesh for object {info.header.get('object')!r}: drawing axes")
     try:
         for msg in read_messages(log_path):
             conv.message(msg)

@@ -114,6 +114,7 @@ def test_replay_writes_a_recording_rerun_verifies(tmp_path):
     }
     assert expected <= paths, expected - paths
     assert "/world/object/true/mesh" not in paths  # unknown object: axes only
+    assert any("no mesh for object 'no_such_object'" in line for line in summary.lines())
 
 
 def test_replay_draws_the_object_mesh(tmp_path, monkeypatch):
