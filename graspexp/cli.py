@@ -51,6 +51,21 @@ def replay_cmd(
         typer.echo(line)
 
 
+@app.command("scene")
+def scene_cmd(
+    obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config path."),
+    xml: Path = typer.Option(None, "--xml", help="Write the assembled MJCF here."),
+    image: Path = typer.Option(None, "--image", help="Render a camera view to this PNG."),
+    camera: str = typer.Option("stereo_left", "--camera", help="Camera of --image."),
+    seed: int = typer.Option(0, help="Seed of the random drop that places the object."),
+) -> None:
+    """Build the simulated platform with OBJECT dropped in the workspace; write MJCF or PNG."""
+    from graspexp.scene import scene_command
+
+    for line in scene_command(obj, xml=xml, image=image, camera=camera, seed=seed):
+        typer.echo(line)
+
+
 def main() -> None:
     """Console entry point: typed errors become one line and exit status 2.
 

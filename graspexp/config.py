@@ -304,3 +304,134 @@ class ObjectConfig(Frozen):
         if self.shape != "mesh" and self.mesh is not None:
             raise fail("the mesh key is only for shape 'mesh'; pan, knife, basket are generated")
         return self
+
+
+# --- platform (configs/platform.yaml) -------------------------------------------------------
+
+Positive = Annotated[float, Field(gt=0.0)]
+NonNegative = Annotated[float, Field(ge=0.0)]
+Joints6 = tuple[float, float, float, float, float, float]
+
+
+class PhysicsSection(Frozen):
+    """MuJoCo options: timestep (s), integrator, friction cone, impratio."""
+
+    timestep: Annotated[float, Field(gt=0.0, le=0.01)] = 0.002
+    integrator: Literal["euler", "implicit", "implicitfast", "rk4"] = "implicitfast"
+    cone: Literal["pyramidal", "elliptic"] = "elliptic"
+    impratio: Annotated[float, Field(ge=1.0)] = 10.0
+
+
+class FloorSection(Frozen):
+    """The foam floor's contact: solref (time constant s, damping ratio), solimp, friction."""
+
+    solref: tuple[Positive, Positive] = (0.03, 0.25)
+    solimp: tuple[UnitFloat, UnitFloat, Positive] = (0.6, 0.95, 0.02)
+    friction: Positive = 0.8
+    rgba: tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat] = (0.42, 0.48, 0.42, 1.0)
+
+
+class ArmSection(Frozen):
+    """Named joint configurations (rad) and point-to-point timing."""
+
+    home: Joints6 = (0.0, 0.25, 1.75, 0.0, 1.14, 0.0)
+    park: Joints6 = (3.14, -0.35, 2.3, 0.0, 1.1, 0.0)
+    joint_speed: Positive = 1.2
+    min_move_time: Positive = 0.4
+
+
+class GripperSection(Frozen):
+    """PG70-class gripper: opening (m), squeeze force (N), timing (s), closure thresholds (m)."""
+
+    max_opening: Annotated[float, Field(gt=0.0, le=0.07)] = 0.07
+    max_force_n: Positive = 100.0
+    pad_friction: Positive = 1.2
+    open_time: Positive = 0.4
+    close_time: Positive = 0.8
+    void_gap: NonNegative = 0.002
+    slip_gap: NonNegative = 0.002
+
+
+class FTSection(Frozen):
+    """Collision detection from the F/T residual: thresholds (N, N m), check period (steps)."""
+
+    force_threshold_n: Positive = 4.0
+    torque_threshold_nm: Positive = 0.8
+    check_every: Annotated[int, Field(ge=1, le=50)] = 1
+    noise_force_n: NonNegative = 0.0
+    noise_torque_nm: NonNegative = 0.0
+
+
+class MotionSection(Frozen):
+    """Cartesian motions: speeds (m/s), distances (m), drop pose, log sample period (s)."""
+
+    approach_speed: Positive = 0.08
+    pregrasp_distance: NonNegative = 0.05
+    line_step: Positive = 0.005
+    lift_height: Positive = 0.15
+    lift_speed: Positive = 0.12
+    drop_height: Positive = 0.5
+    drop_position: tuple[float, float] = (0.45, 0.0)
+    sample_period: Positive = 0.01
+
+
+class IKSection(Frozen):
+    """Damped least squares IK: seeds, iterations, tolerances (m, rad), damping."""
+
+    seeds: Annotated[int, Field(ge=1, le=64)] = 8
+    max_iterations: Annotated[int, Field(ge=1)] = 150
+    position_tolerance: Positive = 2e-4
+    rotation_tolerance: Positive = 2e-3
+    damping: Positive = 0.02
+
+
+class DropAreaSection(Frozen):
+    """Where objects are dropped and must come to rest (world metres), and settling criteria."""
+
+    x: tuple[float, float] = (0.30, 0.60)
+    y: tuple[float, float] = (-0.25, 0.25)
+    release_height: tuple[Positive, Positive] = (0.3, 0.5)
+    settle_time: Positive = 4.0
+    settle_speed: Positive = 0.01
+    settle_window: Positive = 0.3
+    max_attempts: Annotated[int, Field(ge=1)] = 20
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DropAreaSection:
+        for key in ("x", "y", "release_height"):
+            lo, hi = getattr(self, key)
+            if not lo < hi:
+                raise PydanticCustomError("order", f"{key}: expected [low, high] with low < high")
+        return self
+
+
+class CamerasSection(Frozen):
+    """Stereo rig: image size (px), vertical field of view (deg), baseline (m), placement (m)."""
+
+    width: Annotated[int, Field(ge=16, le=4096)] = 640
+    height: Annotated[int, Field(ge=16, le=4096)] = 480
+    fovy_deg: Annotated[float, Field(gt=1.0, lt=170.0)] = 45.0
+    baseline: Positive = 0.12
+    rig_position: tuple[float, float, float] = (1.0, 0.0, 0.8)
+    target: tuple[float, float, float] = (0.45, 0.0, 0.0)
+
+
+class PlatformConfig(Frozen):
+    """configs/platform.yaml: the simulated robot platform (SI units)."""
+
+    physics: PhysicsSection = PhysicsSection()
+    floor: FloorSection = FloorSection()
+    arm: ArmSection = ArmSection()
+    gripper: GripperSection = GripperSection()
+    ft: FTSection = FTSection()
+    motion: MotionSection = MotionSection()
+    ik: IKSection = IKSection()
+    drop_area: DropAreaSection = DropAreaSection()
+    cameras: CamerasSection = CamerasSection()
+
+
+def load_platform(
+    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> PlatformConfig:
+    """configs/platform.yaml (or `path`), validated; ConfigError names the file and key."""
+    return load(PlatformConfig, path or CONFIG_DIR / "platform.yaml", overrides)

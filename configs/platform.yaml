@@ -1,0 +1,71 @@
+# The simulated platform (issue 3): arm, F/T sensor, gripper, foam floor, cameras, drop area.
+# SI units (m, rad, s, N, kg) unless a key says otherwise. Read by graspexp.config.PlatformConfig.
+
+physics:
+  timestep: 0.002          # s; the foam's time constant must stay >= 10 timesteps
+  integrator: implicitfast
+  cone: elliptic           # grasped objects slip out with the default pyramidal cone
+  impratio: 10
+
+floor:
+  solref: [0.03, 0.25]     # time constant (s), damping ratio: light bounces
+  solimp: [0.6, 0.95, 0.02]
+  friction: 0.8
+  rgba: [0.42, 0.48, 0.42, 1.0]
+
+arm:
+  # Joint configurations (rad, joint1..joint6).
+  home: [0.0, 0.25, 1.75, 0.0, 1.14, 0.0]    # gripper ~0.35 m above the drop area, pointing down
+  park: [3.14, -0.35, 2.3, 0.0, 1.1, 0.0]    # behind the robot, out of the cameras' view
+  joint_speed: 1.2         # rad/s, peak joint speed of point-to-point moves
+  min_move_time: 0.4       # s
+
+gripper:
+  max_opening: 0.070       # m, PG70 stroke (2 x 35 mm)
+  max_force_n: 100.0       # N squeeze force (actuator force limit)
+  pad_friction: 1.2
+  open_time: 0.4           # s, full stroke
+  close_time: 0.8          # s, full stroke
+  void_gap: 0.002          # m; a closed gap below this means nothing is between the fingers
+  slip_gap: 0.002          # m; closing further than this during the lift means the object slipped
+
+ft:
+  force_threshold_n: 4.0   # residual |F_measured - F_expected| that means a collision
+  torque_threshold_nm: 0.8   # ~ the force threshold at the TCP (0.18 m below the sensor)
+  check_every: 1           # steps between residual checks (1 = every 2 ms)
+  noise_force_n: 0.0       # std of Gaussian noise added to the readings (0 = ideal sensor)
+  noise_torque_nm: 0.0
+
+motion:
+  approach_speed: 0.08     # m/s along the TCP's +z from the pre-grasp to the grasp
+  pregrasp_distance: 0.05  # m back along -z of the TCP
+  line_step: 0.005         # m between IK waypoints of straight-line moves
+  lift_height: 0.15        # m
+  lift_speed: 0.12         # m/s
+  drop_height: 0.5         # m above the floor, TCP height at the drop pose
+  drop_position: [0.45, 0.0]
+  sample_period: 0.01      # s between logged samples
+
+ik:
+  seeds: 8
+  max_iterations: 150
+  position_tolerance: 0.0002   # m
+  rotation_tolerance: 0.002    # rad
+  damping: 0.02
+
+drop_area:
+  x: [0.30, 0.60]
+  y: [-0.25, 0.25]
+  release_height: [0.3, 0.5]   # m, height of the object's origin when it is let go
+  settle_time: 4.0             # s, maximum
+  settle_speed: 0.01           # m/s and rad/s (x 0.1 m): at rest below this for settle_window
+  settle_window: 0.3           # s
+  max_attempts: 20
+
+cameras:
+  width: 640
+  height: 480
+  fovy_deg: 45.0
+  baseline: 0.12                # m, along the camera x axis
+  rig_position: [1.0, 0.0, 0.8] # midpoint of the two cameras
+  target: [0.45, 0.0, 0.0]      # point the rig looks at (drop area centre)
