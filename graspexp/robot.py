@@ -488,6 +488,11 @@ class Robot:
         samples = Samples(t_log[:j], q_log[:j], ft_log[:j], gap_log[:j], res_log[:j])
         return ended, collision, samples, period
 
+    def commanded_q(self) -> np.ndarray:
+        """The arm's current joint targets (6,): where every new trajectory starts, so that the
+        servo targets never jump (the measured q lags them by the tracking error)."""
+        return self.data.ctrl[self._arm_ctrl].copy()
+
     def _duration(self, q0: np.ndarray, q1: np.ndarray) -> float:
         arm = self.platform.arm
         return max(arm.min_move_time, 1.875 * float(np.max(np.abs(q1 - q0))) / arm.joint_speed)
@@ -516,7 +521,7 @@ class Robot:
         """Follow joint waypoints (k, 6) from the current configuration (min-jerk along the
         path, peak joint speed from the config); the gripper holds its gap target."""
         t0 = float(self.data.time)
-        q0 = self.scene.arm_q()
+        q0 = self.commanded_q()
         path = np.vstack([q0, np.atleast_2d(waypoints)])
         seg = np.max(np.abs(np.diff(path, axis=0)), axis=1)
         if duration is None:
@@ -548,7 +553,7 @@ class Robot:
     def move_line(self, target: Pose, speed: float, *, monitor: bool, name: str) -> PrimitiveResult:
         """Straight-line TCP motion to `target` (tcp_to_world) at peak speed `speed` (m/s)."""
         t0 = float(self.data.time)
-        q0 = self.scene.arm_q()
+        q0 = self.commanded_q()
         way = self.kin.line(q0, target, self.platform.motion.line_step)
         if way is None:
             return self._result(name, "no_ik", False, t0, Samples.empty())

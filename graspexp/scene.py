@@ -142,7 +142,9 @@ def _configure_robot(spec: mujoco.MjSpec, platform: PlatformConfig) -> None:
     for name in PAD_GEOMS:
         geom = spec.geom(name)
         geom.friction = [grip.pad_friction, geom.friction[1], geom.friction[2]]
-    half = 0.5 * grip.max_opening
+    # The mechanical stops sit 1 mm beyond the commanded full opening, so open fingers are
+    # held by the actuator and never chatter against a joint limit (a spurious F/T spike).
+    half = 0.5 * grip.max_opening + 0.001
     for name in FINGER_JOINTS:
         spec.joint(name).range = [0.0, half]
 
