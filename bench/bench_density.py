@@ -88,11 +88,13 @@ def main() -> None:
     radius = d.cutoff_radius  # builds the k-d tree once
     t_index = time.perf_counter() - t0
     fast = d.evaluate(p, q)
-    t_fast = _best(lambda: d.evaluate(p, q))
-    t_log = _best(lambda: d.log_evaluate(p, q), repeat=1)
-    t0 = time.perf_counter()
     dense = dense_evaluate(d, p, q)
-    t_dense = time.perf_counter() - t0
+    # Alternate the two so that both see the same machine load; keep the best of each.
+    t_fast = t_dense = math.inf
+    for _ in range(3):
+        t_fast = min(t_fast, _best(lambda: d.evaluate(p, q), repeat=1))
+        t_dense = min(t_dense, _best(lambda: dense_evaluate(d, p, q), repeat=1))
+    t_log = _best(lambda: d.log_evaluate(p, q), repeat=1)
     peak = max(float(dense.max()), d.peak_lower_bound)
     err = float(np.max(np.abs(fast - dense))) / peak
 
@@ -105,7 +107,10 @@ def main() -> None:
         f"   {N_PARTICLES} particles on the edges of a {BOX[0]:.2f} m box, {N_QUERIES} queries "
         f"(half sampled, half uniform); cutoff radius {radius:.2f}, index {t_index * 1e3:.0f} ms"
     )
-    print(f"   evaluate       {t_fast * 1e3:8.1f} ms   ({t_fast / N_QUERIES * 1e6:.2f} µs/query)")
+    print(
+        f"   evaluate       {t_fast * 1e3:8.1f} ms   ({t_fast / N_QUERIES * 1e6:.2f} µs/query; "
+        "best of 3, alternating with the dense sum)"
+    )
     print(f"   dense sum      {t_dense * 1e3:8.1f} ms   ratio {ratio:.1f}x (target >= 10x)")
     print(f"   log_evaluate   {t_log * 1e3:8.1f} ms")
     print(f"   max |evaluate - dense| / peak = {err:.2e} (bound {1e-3:.0e})")

@@ -59,8 +59,8 @@ CUTOFF_RELATIVE_ERROR = 1e-3
 """Bound on |evaluate - exact sum|, as a fraction of (a lower bound of) the density's peak."""
 
 _KNN_FALLBACK = 16
-_QUERY_CHUNK = 50_000
-_MAX_PAIRS = 10_000_000
+_KNN_FIRST = 16
+_MAX_PAIRS = 4_000_000
 _MIN_QUAT_NORM = 1e-9
 
 
@@ -184,18 +184,36 @@ class _GaussianSum:
         self.tree = cKDTree(centres, leafsize=8)
 
     def truncated(self, z: np.ndarray, radius: float) -> np.ndarray:
-        """sum over the centres within `radius` of each row of z (m, dim) -> (m,)."""
+        """sum over the centres within `radius` of each row of z (m, dim) -> (m,).
+
+        First a k-nearest search bounded by `radius` (k = 16, the cheap common case); queries
+        whose 16th neighbour is still within reach are redone with a dual-tree search of all
+        centres within `radius`. Every centre within `radius` is counted exactly once.
+        """
         m = z.shape[0]
-        out = np.zeros(m)
-        # At most chunk * N pairs per chunk (16 bytes each), even if every centre is in reach.
-        chunk = max(256, min(_QUERY_CHUNK, _MAX_PAIRS // self.tree.n))
+        n = self.tree.n
+        k = min(_KNN_FIRST, n)
+        out = np.empty(m)
+        crowded = []
+        chunk = _MAX_PAIRS // k
         for a in range(0, m, chunk):
             zc = z[a : a + chunk]
-            qtree = cKDTree(zc, leafsize=32, balanced_tree=False, compact_nodes=False)
+            dist, idx = self.tree.query(zc, k=k, distance_upper_bound=radius)
+            dist = dist.reshape(zc.shape[0], k)
+            hit = np.flatnonzero(dist < np.inf)  # misses come back as (inf, n)
+            d_hit = dist.ravel()[hit]
+            terms = self.weights[idx.ravel()[hit]] * np.exp(-0.5 * d_hit * d_hit)
+            out[a : a + zc.shape[0]] = np.bincount(hit // k, terms, minlength=zc.shape[0])
+            if k < n:
+                crowded.append(a + np.flatnonzero(dist[:, -1] < np.inf))
+        rows = np.concatenate(crowded) if crowded else np.empty(0, dtype=int)
+        chunk = max(256, _MAX_PAIRS // n)
+        for a in range(0, rows.size, chunk):
+            sel = rows[a : a + chunk]
+            qtree = cKDTree(z[sel], leafsize=32, balanced_tree=False, compact_nodes=False)
             pairs = qtree.sparse_distance_matrix(self.tree, radius, output_type="ndarray")
-            if pairs.size:
-                terms = self.weights[pairs["j"]] * np.exp(-0.5 * pairs["v"] ** 2)
-                out[a : a + zc.shape[0]] = np.bincount(pairs["i"], terms, minlength=zc.shape[0])
+            terms = self.weights[pairs["j"]] * np.exp(-0.5 * pairs["v"] ** 2)
+            out[sel] = np.bincount(pairs["i"], terms, minlength=sel.size)
         return out
 
     def log_nearest(self, z: np.ndarray, k: int) -> np.ndarray:
@@ -329,7 +347,11 @@ class GraspDensity:
     # -- evaluation ---------------------------------------------------------------------------
 
     def _scaled(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        return np.hstack([p / self._s, math.sqrt(self._kappa) * q])
+        """z = (p / s, sqrt(k) q): (m, 3), (m, 4) -> (m, 7)."""
+        z = np.empty((p.shape[0], 7))
+        np.multiply(p, 1.0 / self._s, out=z[:, :3])
+        np.multiply(q, math.sqrt(self._kappa), out=z[:, 3:])
+        return z
 
     def _ensure_index(self) -> None:
         if self._kernel_sum is not None:

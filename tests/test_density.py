@@ -167,6 +167,31 @@ def test_evaluate_matches_exact_sum_within_cutoff_error(bandwidth):
     assert np.allclose(approx[anti][near], ref[anti][near], rtol=1e-2)
 
 
+def test_evaluate_in_a_crowd_of_kernels():
+    # More kernels within the cutoff than the first nearest-neighbour pass returns (16).
+    rng = np.random.default_rng(12)
+    n = 80
+    p = 0.002 * rng.standard_normal((n, 3))
+    q = quat_mul(
+        [0.0, 0.6, 0.8, 0.0], axis_angle_to_quat(rng.standard_normal((n, 3)), 0.02 * rng.random(n))
+    )
+    d = GraspDensity(p, q * np.where(rng.random(n) < 0.5, -1.0, 1.0)[:, None], rng.random(n))
+    xp, xq = d.sample(300, rng)
+    approx, ref = d.evaluate(xp, xq), exact(d, xp, xq)
+    assert np.max(np.abs(approx - ref)) < CUTOFF_RELATIVE_ERROR * ref.max()
+    # Exactly the documented truncated sum: every signed centre (mu/s, +-sqrt(k) q) within
+    # cutoff_radius of (x/s, sqrt(k) x_q), each once, times B = K(centre) / (1 + e^-2k).
+    s, k = d.position_bandwidth, d.kappa
+    z = np.hstack([xp / s, math.sqrt(k) * xq / np.linalg.norm(xq, axis=1, keepdims=True)])
+    c = np.vstack([np.hstack([p / s, sk * d.quaternions]) for sk in (math.sqrt(k), -math.sqrt(k))])
+    dist2 = ((z[:, None, :] - c[None]) ** 2).sum(-1)
+    within = dist2 <= d.cutoff_radius**2
+    assert within.sum(1).max() > 16
+    b = d.peak_kernel_value / (1 + math.exp(-2 * k))
+    brute = b * (np.tile(d.weights, 2) * np.exp(-0.5 * dist2) * within).sum(1)
+    assert np.allclose(approx, brute, rtol=1e-9)
+
+
 def test_evaluate_single_pose_and_broadcasting():
     rng = np.random.default_rng(2)
     d = clustered_density(rng, n=40)
