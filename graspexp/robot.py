@@ -36,9 +36,6 @@ from graspexp.scene import Scene
 from graspexp.se3 import (
     Pose,
     matrix_to_quat,
-    quat_conj,
-    quat_mul,
-    quat_to_axis_angle,
     quat_to_matrix,
     random_quaternions,
 )
@@ -225,26 +222,35 @@ class Kinematics:
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
 
     def _solve_from(self, target: Pose, q: np.ndarray) -> tuple[np.ndarray, float, float, int]:
+        """DLS iterations dq = J^T (J J^T + lambda^2 I)^-1 e, e = (position error, rotation
+        error as a rotation vector, world frame), steps capped at 0.4 rad, clipped to limits."""
         cfg = self.cfg
         s = self.ids.tcp_site
         dofs = self.ids.arm_dof
         p_t = np.asarray(target.position, dtype=float)
         q_t = np.asarray(target.quaternion, dtype=float)
-        lam2 = cfg.damping**2
+        lam2 = cfg.damping**2 * np.eye(6)
+        q_cur = np.empty(4)
+        q_cur_inv = np.empty(4)
+        q_err = np.empty(4)
+        err = np.empty(6)
         ep = er = np.inf
         for it in range(cfg.max_iterations):
             self._set(q)
-            e_p = p_t - self.data.site_xpos[s]
-            q_cur = matrix_to_quat(self.data.site_xmat[s].reshape(3, 3))
-            axis, angle = quat_to_axis_angle(quat_mul(q_t, quat_conj(q_cur)))
-            e_r = axis * angle
-            ep, er = float(np.linalg.norm(e_p)), float(angle)
+            err[:3] = p_t - self.data.site_xpos[s]
+            mujoco.mju_mat2Quat(q_cur, self.data.site_xmat[s])
+            mujoco.mju_negQuat(q_cur_inv, q_cur)
+            mujoco.mju_mulQuat(q_err, q_t, q_cur_inv)
+            if q_err[0] < 0.0:
+                q_err *= -1.0
+            mujoco.mju_quat2Vel(err[3:], q_err, 1.0)
+            ep = float(np.sqrt(err[:3] @ err[:3]))
+            er = float(np.sqrt(err[3:] @ err[3:]))
             if ep < cfg.position_tolerance and er < cfg.rotation_tolerance:
                 return q, ep, er, it
             mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, s)
             jac = np.vstack([self._jacp[:, dofs], self._jacr[:, dofs]])
-            err = np.concatenate([e_p, e_r])
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), err)
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2, err)
             big = np.max(np.abs(dq))
             if big > 0.4:
                 dq *= 0.4 / big
