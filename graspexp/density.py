@@ -448,22 +448,32 @@ class GraspDensity:
     def log_evaluate(self, positions, quaternions):
         """log d(x) at query poses, shapes as in `evaluate`; finite everywhere.
 
-        Where the truncated sum is at least 100 times its error bound, this is its log (relative
-        error <= 1%). Elsewhere (far from the particles) it is the larger of that sum and the
-        log-sum-exp over the 16 nearest signed kernel centres: both are sums over subsets of
-        the kernels, so the result never exceeds log d(x), and the 16-nearest sum misses at most
-        (2 - its weights) * B * exp(-D16^2/2), D16 the 16th-nearest scaled distance.
+        With P the peak lower bound and the truncated sums S1 (cutoff error <= 1e-3 P, the
+        radius of `evaluate`) and S2 (a wider radius, error <= 1e-9 P):
+        - where S1 >= 0.1 P, log S1; where not but S2 >= 1e-7 P, log S2 (relative error of the
+          density <= 1% in both cases, as S >= 100 times its error bound);
+        - elsewhere (far from every particle) the larger of log S2 and the log-sum-exp over the
+          16 nearest signed kernel centres, whatever their distance, so it stays finite. Both
+          are sums over subsets of the kernels, so the result never exceeds log d(x); the
+          16-nearest sum misses at most 2 B exp(-D16^2/2), D16 the 16th-nearest scaled distance.
         """
         p, q, shape = self._query(positions, quaternions)
         self._ensure_index()
         z = self._scaled(p, q)
-        sums = self._kernel_sum.truncated(z, self._cutoff)
-        with np.errstate(divide="ignore"):
-            out = np.log(sums)
-        threshold = 100.0 * CUTOFF_RELATIVE_ERROR * self._peak_lower * math.exp(-self._log_b)
-        low = np.flatnonzero(sums < threshold)
-        if low.size:
-            out[low] = np.maximum(out[low], self._kernel_sum.log_nearest(z[low], _KNN_FALLBACK))
+        out = np.empty(z.shape[0])
+        rows = np.arange(z.shape[0])
+        sums = np.zeros(0)
+        for level in (0, 1):
+            tol = CUTOFF_RELATIVE_ERROR * (1e-6**level) * self._peak_lower
+            radius = self._cutoff if level == 0 else self._radius_for(tol)
+            sums = self._kernel_sum.truncated(z[rows], radius)
+            good = sums >= 100.0 * tol * math.exp(-self._log_b)
+            out[rows[good]] = np.log(sums[good])
+            rows, sums = rows[~good], sums[~good]
+        if rows.size:
+            with np.errstate(divide="ignore"):
+                low = np.log(sums)
+            out[rows] = np.maximum(low, self._kernel_sum.log_nearest(z[rows], _KNN_FALLBACK))
         return self._shaped(out + self._log_b, shape)
 
     def evaluate_position_marginal(self, positions):
