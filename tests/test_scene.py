@@ -187,3 +187,15 @@ def test_render_matches_projection(pan, platform, tmp_path):
     png = scene.render_png(tmp_path / "view.png", "stereo_right")
     assert png.stat().st_size > 1000
     scene.close()
+
+
+def test_scene_command_writes_a_loadable_mjcf(tmp_path):
+    from graspexp.scene import scene_command
+
+    lines = scene_command("knife", xml=tmp_path / "knife.xml", seed=3)
+    assert lines[0].startswith("scene: knife")
+    assert "after" in lines[1] and "unusable" not in lines[1]
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "knife.xml"))
+    assert model.body("object").id > 0
+    with pytest.raises(SceneError, match="camera 'nope'"):
+        scene_command("knife", image=tmp_path / "x.png", camera="nope")
