@@ -9,11 +9,16 @@ private MjData (a few microseconds per check).
 
 `plan_grasp` checks the grasp configuration and the straight approach from the pre-grasp first
 (most planner rejections of the paper happen there), then plans start -> pre-grasp.
+
+Note: MuJoCo's capsule-box test misses a capsule that crosses a box entirely; the planner's
+obstacles (floor box, object hulls as meshes) and the arm's geoms should be chosen with that in
+mind (a thick floor box and mesh or box link geoms are safe).
 """
 
 from __future__ import annotations
 
 import copy
+import itertools
 import time
 from dataclasses import dataclass
 
@@ -210,22 +215,30 @@ class Planner:
             return result("no_path", where="path")
         return result("ok", path)
 
-    def plan_grasp(
-        self, q_start: np.ndarray, q_pregrasp: np.ndarray, q_grasp: np.ndarray, seed: int = 0
-    ) -> PlanResult:
-        """Check the grasp and the straight approach pre-grasp -> grasp, then plan to pre-grasp."""
+    def plan_grasp(self, q_start: np.ndarray, approach: np.ndarray, seed: int = 0) -> PlanResult:
+        """Check a grasp and its approach, then plan from q_start to the pre-grasp.
+
+        approach: (k, 6) joint waypoints of the straight approach, pre-grasp first and grasp
+        last (as the robot will execute it). The grasp configuration is checked first, then
+        each approach segment, then RRT-Connect plans q_start -> approach[0].
+        """
         t0 = time.perf_counter()
         checks0 = self.checks
-        hit = self.collision(np.asarray(q_grasp, float))
-        where = "grasp"
-        if not hit:
-            hit = self.segment_collision(np.asarray(q_pregrasp, float), np.asarray(q_grasp, float))
-            where = "approach"
-        if hit:
+        approach = np.atleast_2d(np.asarray(approach, float))
+
+        def rejected(hit: str, where: str) -> PlanResult:
             return PlanResult(
                 f"collision_{hit}", None, where, time.perf_counter() - t0, self.checks - checks0
             )
-        res = self.plan(q_start, q_pregrasp, seed)
+
+        hit = self.collision(approach[-1])
+        if hit:
+            return rejected(hit, "grasp")
+        for a, b in itertools.pairwise(approach):
+            hit = self.segment_collision(a, b)
+            if hit:
+                return rejected(hit, "approach")
+        res = self.plan(q_start, approach[0], seed)
         where = "pregrasp" if res.where == "goal" else res.where
         return PlanResult(
             res.status, res.path, where, time.perf_counter() - t0, self.checks - checks0

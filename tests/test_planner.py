@@ -128,10 +128,13 @@ def test_plan_grasp_rejects_grasp_and_approach(model):
     p.set_object_pose(far_object())
     grasp = FLAT.copy()
     grasp[1] = 1.2
-    res = p.plan_grasp(FLAT, FLAT, grasp)
+    res = p.plan_grasp(FLAT, np.stack([FLAT, grasp]))
     assert (res.status, res.where) == ("collision_floor", "grasp")
     assert res.path is None
-    ok = p.plan_grasp(FLAT, FLAT, FLAT)
+    # The grasp is free but the approach to it dips through the floor.
+    res = p.plan_grasp(FLAT, np.stack([FLAT, grasp, FLAT]))
+    assert (res.status, res.where) == ("collision_floor", "approach")
+    ok = p.plan_grasp(FLAT, np.stack([FLAT, FLAT]))
     assert ok.ok and ok.where is None
 
 
