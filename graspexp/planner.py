@@ -17,7 +17,6 @@ mind (a thick floor box and mesh or box link geoms are safe).
 
 from __future__ import annotations
 
-import copy
 import itertools
 import time
 from dataclasses import dataclass
@@ -79,7 +78,7 @@ def _subtree_bodies(model: mujoco.MjModel, root: int) -> set[int]:
 class Planner:
     """RRT-Connect in the arm's joint space with a MuJoCo collision checker.
 
-    model: the scene's compiled model (left untouched: the planner works on a copy).
+    model: the scene's compiled model (read only; the planner has its own MjData).
     floor_drop: how far below the real floor surface (metres) the planner's floor lies.
     finger_opening: finger joint positions (metres each) held while checking, the gripper open.
     resolution: OMPL's state validity checking resolution (fraction of the space extent).
@@ -99,8 +98,8 @@ class Planner:
         time_limit: float = 0.5,
         simplify: bool = True,
     ) -> None:
-        self.model = copy.deepcopy(model)
-        m = self.model
+        self.model = model
+        m = model
         self.data = mujoco.MjData(m)
         try:
             self._joints = [m.joint(n).id for n in joint_names]
@@ -112,7 +111,11 @@ class Planner:
         self.lower = m.jnt_range[self._joints, 0].copy()
         self.upper = m.jnt_range[self._joints, 1].copy()
         self.floor_drop = float(floor_drop)
-        m.geom_pos[self._floor, 2] -= self.floor_drop
+        # mj_kinematics leaves the world body's geoms where the compiler put them, so the
+        # lowered floor is written into the private MjData after each kinematics pass.
+        mujoco.mj_kinematics(m, self.data)
+        self._floor_xpos = self.data.geom_xpos[self._floor].copy()
+        self._floor_xpos[2] -= self.floor_drop
         # The object rests on the real floor: the planner only checks it against the robot.
         robot_root = m.body_rootid[m.jnt_bodyid[self._joints[0]]]
         robot_bodies = _subtree_bodies(m, int(robot_root))
@@ -155,6 +158,7 @@ class Planner:
         m, d = self.model, self.data
         d.qpos[self._qadr] = q
         mujoco.mj_kinematics(m, d)
+        d.geom_xpos[self._floor] = self._floor_xpos
         mujoco.mj_collision(m, d)
         if d.ncon == 0:
             return None
