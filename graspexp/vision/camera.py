@@ -139,13 +139,26 @@ class StereoCalibration:
         rot = self.left.R.T @ self.R1.T
         return rot, self.left.centre
 
-    def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def project_rectified(self, points: np.ndarray, camera: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (n, 2) in rectified image `camera` (0 left, 1 right) and depths (n,) (m)
+        of world points (n, 3); the right camera sits at +baseline along rectified x."""
+        rot, centre = self.rect_to_world
+        xr = (np.asarray(points, float) - centre) @ rot
+        x = xr[:, 0] - (self.baseline if camera == 1 else 0.0)
+        z = xr[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = np.stack([x / z, xr[:, 1] / z], 1) * np.diag(self.Kr)[:2] + self.Kr[:2, 2]
+        return uv, z
+
+    def rectify(
+        self, left: np.ndarray, right: np.ndarray, interpolation: int = cv2.INTER_LINEAR
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Rectified copies of a stereo pair (or the same arrays when already rectified)."""
         if self.maps_left is None or self.maps_right is None:
             return left, right
         return (
-            cv2.remap(left, *self.maps_left, cv2.INTER_LINEAR),
-            cv2.remap(right, *self.maps_right, cv2.INTER_LINEAR),
+            cv2.remap(left, *self.maps_left, interpolation),
+            cv2.remap(right, *self.maps_right, interpolation),
         )
 
 
@@ -239,9 +252,10 @@ class StereoCamera:
             data, self.names[1], False
         )
 
-    def render_depth(self, data: mujoco.MjData) -> np.ndarray:
-        """Depth (metres along the optical axis) of the left camera (height, width) float32."""
-        return self._render_one(data, self.names[0], True)
+    def render_depth(self, data: mujoco.MjData, camera: int = 0) -> np.ndarray:
+        """Depth (metres along the optical axis) (height, width) float32 of camera 0 (left)
+        or 1 (right). A sensor of its own: the default perception path does not use it."""
+        return self._render_one(data, self.names[camera], True)
 
     def close(self) -> None:
         self.renderer.close()

@@ -2,10 +2,10 @@
 
 Pipeline (all on the rectified pair, see camera.StereoCalibration):
 
-1. 2-D edges: Canny on the grey image; each edge pixel gets a sub-pixel position along its
-   gradient (parabola through the gradient magnitude), a unit normal n (the gradient
-   direction, towards the brighter side) and the colours sampled `colour_offset_px` pixels on
-   either side along +n and -n.
+1. 2-D edges: Canny on the colour gradient (per pixel, the channel where it is strongest);
+   each edge pixel gets a sub-pixel position along its gradient (parabola through the
+   gradient magnitude), a unit normal n (the gradient direction) and the colours sampled
+   `colour_offset_px` pixels on either side along +n and -n.
 2. Stereo matching along epipolar lines (rectified rows): a left edge pixel is matched to the
    right edge pixels of the same row within the disparity range, with the same polarity, a
    similar normal and similar side colours; the best one must be clearly better than the
@@ -35,7 +35,9 @@ __all__ = [
     "Descriptors",
     "EdgeParams",
     "Edges2D",
+    "StereoEdges",
     "detect_edges",
+    "edge_mask",
     "extract_descriptors",
     "fit_plane_ransac",
     "floor_mask",
@@ -64,7 +66,7 @@ class EdgeParams:
     max_disparity_residual: float = 0.6  # px from the window's median
     min_support: int = 5  # matched pixels needed in the window
     floor_band: float = 0.003  # descriptors below this height (m) are floor
-    floor_tolerance_px: float = 1.5  # edge pixels this close to the floor's disparity are floor
+    floor_tolerance_px: float = 0.6  # edge pixels this close to the floor's disparity are floor
     max_object_height: float = 0.30  # m above the floor: the top of the disparity search
     workspace: tuple[float, float, float, float] | None = (0.15, 0.75, -0.40, 0.40)
     # (x_min, x_max, y_min, y_max) world metres: edges outside its image are ignored
@@ -77,6 +79,13 @@ class Edges2D(NamedTuple):
     y: np.ndarray  # (n,) row (integer valued, the epipolar line)
     normal: np.ndarray  # (n, 2) unit gradient direction (towards brighter)
     colours: np.ndarray  # (n, 2, 3) colours in [0, 1] on the +normal and -normal sides
+
+
+class StereoEdges(NamedTuple):
+    """2-D edge masks (h, w) bool of the rectified left and right images."""
+
+    left: np.ndarray
+    right: np.ndarray
 
 
 class Descriptors(NamedTuple):
@@ -142,15 +151,23 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
-def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams()) -> Edges2D:
-    """Edge pixels of an RGB image (h, w, 3) uint8, with sub-pixel columns (see module doc)."""
-    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-    edges = cv2.Canny(grey, params.canny_low, params.canny_high, L2gradient=True)
-    g = cv2.GaussianBlur(grey, (3, 3), 0).astype(np.float32)
-    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+def _colour_gradient(image: np.ndarray, depth: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, the Sobel gradient (gx, gy) of the colour channel where it is strongest (a
+    red object on a grey-green floor can have no contrast in grey)."""
+    gx = cv2.Sobel(image, depth, 1, 0, ksize=3)
+    gy = cv2.Sobel(image, depth, 0, 1, ksize=3)
+    m = gx.astype(np.float32) ** 2 + gy.astype(np.float32) ** 2
+    k = np.argmax(m, axis=2)[..., None]
+    return np.take_along_axis(gx, k, 2)[..., 0], np.take_along_axis(gy, k, 2)[..., 0]
+
+
+def _canny(image: np.ndarray, params: EdgeParams):
+    """Chain-filtered Canny mask (h, w) uint8 of the colour gradient, and the gradient of the
+    slightly blurred image gx, gy, |g| (float32) used for normals and sub-pixel positions."""
+    dx, dy = _colour_gradient(image, cv2.CV_16S)
+    edges = cv2.Canny(dx, dy, params.canny_low, params.canny_high, L2gradient=True)
+    gx, gy = _colour_gradient(cv2.GaussianBlur(image, (3, 3), 0), cv2.CV_32F)
     mag = np.sqrt(gx * gx + gy * gy)
-    _h, _w = grey.shape
     border = int(np.ceil(params.colour_offset_px)) + 2
     edges[:border] = 0
     edges[-border:] = 0
@@ -161,6 +178,17 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams()) -> Edges2
         small = stats[:, cv2.CC_STAT_AREA] < params.min_chain
         small[0] = False
         edges[small[labels]] = 0
+    return edges, gx, gy, mag
+
+
+def edge_mask(image: np.ndarray, params: EdgeParams = EdgeParams()) -> np.ndarray:
+    """2-D edge pixels (h, w) bool of an RGB image: Canny without short chains, all directions."""
+    return _canny(image, params)[0] > 0
+
+
+def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_out=None) -> Edges2D:
+    """Edge pixels of an RGB image (h, w, 3) uint8, with sub-pixel columns (see module doc)."""
+    edges, gx, gy, mag = _canny_out if _canny_out is not None else _canny(image, params)
     ys, xs = np.nonzero(edges)
     ngx = gx[ys, xs]
     ngy = gy[ys, xs]
@@ -413,6 +441,7 @@ def extract_descriptors(
     params: EdgeParams = EdgeParams(),
     floor: float | None = 0.0,
     return_points: bool = False,
+    return_edges: bool = False,
 ):
     """3-D edge descriptors (world frame) of a stereo pair (RGB uint8 (h, w, 3) each).
 
@@ -423,10 +452,16 @@ def extract_descriptors(
 
     With `return_points`, also returns the triangulated edge points (m, 3) in the world and
     their left-image pixels (m, 2) (in the original, unrectified left image), for drawing.
+    With `return_edges`, also returns a StereoEdges: the 2-D edge masks of the rectified pair
+    inside the workspace, without the pixels found to be floor texture (edges close to the
+    rows cannot be told from the floor and stay).
     """
     left_r, right_r = stereo.rectify(left_image, right_image)
-    el = detect_edges(left_r, params)
-    er = detect_edges(right_r, params)
+    canny_l = _canny(left_r, params)
+    canny_r = _canny(right_r, params)
+    el = detect_edges(left_r, params, canny_l)
+    er = detect_edges(right_r, params, canny_r)
+    el_all, er_all = el, er
     roi = _roi_mask(stereo, params, floor)
     f = stereo.Kr[0, 0]
     cx, cy = stereo.Kr[0, 2], stereo.Kr[1, 2]
@@ -479,14 +514,34 @@ def extract_descriptors(
     rot, centre = stereo.rect_to_world
     pts_w = pts @ rot.T + centre
     desc = _pool(pts_w, tan @ rot.T, cols, params)
-    if not return_points:
-        return desc
-    pix = np.stack([xl[good], yl[good]], 1)
-    xr = xr[good]
-    if stereo.maps_left is not None:
-        uvw = (pts @ stereo.R1) @ stereo.left.K.T  # X_left = R1^T X_rect
-        pix = uvw[:, :2] / uvw[:, 2:3]
-    return desc, pts_w, pix
+    out = [desc]
+    if return_points:
+        pix = np.stack([xl[good], yl[good]], 1)
+        if stereo.maps_left is not None:
+            uvw = (pts @ stereo.R1) @ stereo.left.K.T  # X_left = R1^T X_rect
+            pix = uvw[:, :2] / uvw[:, 2:3]
+        out += [pts_w, pix]
+    if return_edges:
+        masks = []
+        for (mask, *_g), kept, every in ((canny_l, el, el_all), (canny_r, er, er_all)):
+            m = mask > 0
+            if roi is not None:
+                (u0, v0), (u1, v1) = roi
+                box = np.zeros_like(m)
+                lo_u = 0 if mask is canny_r[0] else max(int(u0), 0)
+                box[max(int(v0), 0) : int(v1) + 1, lo_u : int(u1) + 1] = True
+                m &= box
+            floor_px = np.ones(len(every.x), bool)
+            if len(kept.x):
+                key_all = every.y.astype(np.int64) * 100000 + np.round(every.x * 8).astype(np.int64)
+                key_kept = kept.y.astype(np.int64) * 100000 + np.round(kept.x * 8).astype(np.int64)
+                floor_px = ~np.isin(key_all, key_kept)
+            if floor is not None:
+                xi = np.clip(np.round(every.x[floor_px]).astype(int), 0, m.shape[1] - 1)
+                m[every.y[floor_px], xi] = False
+            masks.append(m)
+        out.append(StereoEdges(masks[0], masks[1]))
+    return out[0] if len(out) == 1 else tuple(out)
 
 
 def floor_mask(

@@ -16,18 +16,34 @@ import hashlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import mujoco
 import numpy as np
 
 from graspexp import se3
 from graspexp.config import ASSETS_DIR
 from graspexp.vision.camera import StereoCamera
-from graspexp.vision.edges import Descriptors, EdgeParams, _pool, extract_descriptors
+from graspexp.vision.edges import (
+    Descriptors,
+    EdgeParams,
+    _pool,
+    extract_descriptors,
+)
 
-__all__ = ["MODEL_DIR", "ModelParams", "acquire_model", "acquisition_orientations", "visual_model"]
+__all__ = [
+    "MODEL_DIR",
+    "ModelParams",
+    "ViewModel",
+    "ViewModelParams",
+    "acquire_model",
+    "acquire_view_model",
+    "acquisition_orientations",
+    "view_model",
+    "visual_model",
+]
 
 MODEL_DIR = ASSETS_DIR / "objects" / "visual"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -174,6 +190,247 @@ def visual_model(
             desc.save(tmp)
             tmp.replace(path)
         return desc
+    finally:
+        if camera is None:
+            cam.close()
+
+
+# -- the view-aware model used for pose estimation --------------------------------------------
+
+
+@dataclass(frozen=True)
+class ViewModelParams:
+    """Acquisition of the view-aware model: the object in each of its `max_stable` likeliest
+    resting poses, turned about the vertical in `yaw_steps` steps, at `centre` (world x, y, m)
+    in front of the rig. Visibility: a descriptor counts as seen from a view when its depth is
+    within `depth_tolerance` (m) of the nearest surface around its pixel and a 2-D edge lies
+    within `edge_tolerance_px` of it, in both images."""
+
+    yaw_steps: int = 30
+    max_stable: int = 4
+    min_stable_probability: float = 0.004
+    centre: tuple[float, float] = (0.45, 0.0)
+    voxel: float = 0.004
+    min_views: int = 2
+    depth_tolerance: float = 0.005
+    edge_tolerance_px: float = 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class ViewModel:
+    """Descriptors (object frame) with the views that see them.
+
+    descriptors: n of them. visible (n, V) bool: descriptor i is an image edge in view j.
+    view_dirs (V, 3): unit direction, object frame, from the object's origin to the midpoint of
+    the stereo rig in view j. view_pose (V,) index into `stable` of the view's resting pose.
+    stable: the resting poses [(object_to_world with x = y = 0, probability), ...].
+    """
+
+    descriptors: Descriptors
+    visible: np.ndarray
+    view_dirs: np.ndarray
+    view_pose: np.ndarray
+    stable: tuple[tuple[se3.Pose, float], ...]
+
+    def nearest_view(self, dirs: np.ndarray) -> np.ndarray:
+        """Index (h,) of the view whose direction is closest to each of dirs (h, 3)."""
+        return np.argmax(np.atleast_2d(dirs) @ self.view_dirs.T, axis=1)
+
+    def save(self, path) -> None:
+        sp = np.array([np.r_[p.position, p.quaternion, pr] for p, pr in self.stable])
+        np.savez_compressed(
+            path,
+            positions=self.descriptors.positions,
+            tangents=self.descriptors.tangents,
+            colours=self.descriptors.colours,
+            visible=np.packbits(self.visible, axis=1),
+            n_views=len(self.view_dirs),
+            view_dirs=self.view_dirs,
+            view_pose=self.view_pose,
+            stable=sp,
+        )
+
+    @classmethod
+    def load(cls, path) -> ViewModel:
+        with np.load(path) as z:
+            desc = Descriptors(z["positions"], z["tangents"], z["colours"])
+            nv = int(z["n_views"])
+            vis = np.unpackbits(z["visible"], axis=1)[:, :nv].astype(bool)
+            stable = tuple(
+                (se3.Pose(r[:3].copy(), r[3:7].copy()), float(r[7])) for r in z["stable"]
+            )
+            return cls(desc, vis, z["view_dirs"], z["view_pose"], stable)
+
+
+class _ObjectAlone:
+    """Hides every geom but the object's (group 5, switched off in the camera's options), and
+    the floor's too unless `keep_floor`."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        cam: StereoCamera,
+        keep_floor: bool = False,
+    ) -> None:
+        self.model, self.data, self.cam = model, data, cam
+        self.keep_floor = keep_floor
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+        if jid < 0:
+            raise ValueError("the model has no free joint 'object_free'")
+        self.adr = model.jnt_qposadr[jid]
+
+    def __enter__(self) -> _ObjectAlone:
+        m = self.model
+        self.saved_q = self.data.qpos.copy()
+        self.saved_groups = m.geom_group.copy()
+        hidden = np.ones(m.ngeom, bool)
+        hidden[_object_geoms(m)] = False
+        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        if self.keep_floor and floor >= 0:
+            hidden[floor] = False
+        m.geom_group[hidden] = 5
+        self.cam.option.geomgroup[5] = 0
+        return self
+
+    def place(self, position: np.ndarray, quat: np.ndarray) -> None:
+        self.data.qpos[self.adr : self.adr + 3] = position
+        self.data.qpos[self.adr + 3 : self.adr + 7] = quat
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def __exit__(self, *exc) -> None:
+        self.model.geom_group[:] = self.saved_groups
+        self.cam.option.geomgroup[5] = 1
+        self.data.qpos[:] = self.saved_q
+        mujoco.mj_forward(self.model, self.data)
+
+
+def _view_poses(stable, params: ViewModelParams) -> list[tuple[int, se3.Pose]]:
+    out = []
+    yaws = np.arange(params.yaw_steps) * (2 * np.pi / params.yaw_steps)
+    for k, (sp, _prob) in enumerate(stable):
+        for yaw in yaws:
+            qz = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), yaw)
+            q = se3.quat_mul(qz, sp.quaternion)
+            rz = se3.quat_to_matrix(qz)
+            pos = rz @ np.asarray(sp.position, float)
+            pos[:2] += params.centre
+            out.append((k, se3.Pose(pos, q)))
+    return out
+
+
+def _seen(
+    stereo, camera: int, points: np.ndarray, depth: np.ndarray, edges: np.ndarray, params
+) -> np.ndarray:
+    """(n,) bool: world points in front of the nearest surface around their pixel and within
+    `edge_tolerance_px` of a 2-D edge, in rectified image `camera` (depth and edges rectified)."""
+    uv, z = stereo.project_rectified(points, camera)
+    h, w = depth.shape
+    inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+    ui = np.clip(np.round(np.nan_to_num(uv[:, 0])).astype(int), 0, w - 1)
+    vi = np.clip(np.round(np.nan_to_num(uv[:, 1])).astype(int), 0, h - 1)
+    dmin = cv2.erode(depth.astype(np.float32), np.ones((5, 5), np.uint8))
+    dt = cv2.distanceTransform((~edges).astype(np.uint8), cv2.DIST_L2, 3)
+    return (
+        inside
+        & (z <= dmin[vi, ui] + params.depth_tolerance)
+        & (dt[vi, ui] <= params.edge_tolerance_px)
+    )
+
+
+def acquire_view_model(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    stable_poses: list[tuple[se3.Pose, float]],
+    params: ViewModelParams = ViewModelParams(),
+    edge_params: EdgeParams = EdgeParams(),
+    camera: StereoCamera | None = None,
+) -> ViewModel:
+    """The view-aware model: descriptors of the object resting on the floor in its resting
+    poses (poses known, as when the robot places the object itself), extracted as in a scene
+    (floor removal included), pooled in the object frame, and for each view the pooled
+    descriptors it sees as image edges after floor removal (the depth buffer is used here, at
+    acquisition only, to tell which model edges a view can see).
+
+    stable_poses: e.g. objects.stable_poses(obj), likeliest first.
+    """
+    chosen = [sp for sp in stable_poses if sp[1] >= params.min_stable_probability]
+    stable = tuple((chosen or list(stable_poses[:1]))[: params.max_stable])
+    if not stable:
+        raise ValueError("no resting poses given")
+    cam = camera or StereoCamera(model, data)
+    views = _view_poses(stable, params)
+    rig = 0.5 * (cam.calibration.left.centre + cam.calibration.right.centre)
+    try:
+        with _ObjectAlone(model, data, cam, keep_floor=True) as scene:
+            parts = []
+            for _k, pose in views:
+                scene.place(pose.position, pose.quaternion)
+                left, right = cam.render(data)
+                d = extract_descriptors(cam.calibration, left, right, edge_params, floor=0.0)
+                rot = se3.quat_to_matrix(pose.quaternion)
+                parts.append(d.transformed(rot.T, -rot.T @ pose.position))
+            allv = Descriptors.concatenate(parts)
+            pooled = _pool(
+                allv.positions,
+                allv.tangents,
+                allv.colours,
+                EdgeParams(voxel=params.voxel, min_points=params.min_views, min_linearity=0.7),
+            )
+            visible = np.zeros((len(pooled), len(views)), bool)
+            dirs = np.zeros((len(views), 3))
+            for j, (_k, pose) in enumerate(views):
+                scene.place(pose.position, pose.quaternion)
+                left, right = cam.render(data)
+                _d, masks = extract_descriptors(
+                    cam.calibration, left, right, edge_params, floor=0.0, return_edges=True
+                )
+                rot = se3.quat_to_matrix(pose.quaternion)
+                pw = pooled.positions @ rot.T + pose.position
+                depths = cam.calibration.rectify(
+                    cam.render_depth(data, 0), cam.render_depth(data, 1), cv2.INTER_NEAREST
+                )
+                seen = np.ones(len(pooled), bool)
+                for c in (0, 1):
+                    seen &= _seen(cam.calibration, c, pw, depths[c], masks[c], params)
+                visible[:, j] = seen
+                v = rot.T @ (rig - pose.position)
+                dirs[j] = v / np.linalg.norm(v)
+    finally:
+        if camera is None:
+            cam.close()
+    return ViewModel(pooled, visible, dirs, np.array([k for k, _ in views]), stable)
+
+
+def view_model(
+    obj,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    stable_poses: list[tuple[se3.Pose, float]],
+    params: ViewModelParams = ViewModelParams(),
+    edge_params: EdgeParams = EdgeParams(),
+    camera: StereoCamera | None = None,
+    cache_dir: str | Path | None = MODEL_DIR,
+) -> ViewModel:
+    """The view-aware model from the cache (`<name>-views-<key>.npz`) or acquired and cached."""
+    cam = camera or StereoCamera(model, data)
+    try:
+        path = None
+        if cache_dir is not None:
+            key = model_key(obj, cam.calibration, params, edge_params)
+            h = hashlib.sha256(key.encode())
+            for p, pr in stable_poses:
+                h.update(np.round(np.r_[p.position, p.quaternion, pr], 6).tobytes())
+            path = Path(cache_dir) / f"{obj.name}-views-{h.hexdigest()[:16]}.npz"
+            if path.is_file():
+                return ViewModel.load(path)
+        vm = acquire_view_model(model, data, stable_poses, params, edge_params, cam)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp.npz")
+            vm.save(tmp)
+            tmp.replace(path)
+        return vm
     finally:
         if camera is None:
             cam.close()

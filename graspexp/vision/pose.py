@@ -1,0 +1,567 @@
+"""6-D pose of the object from one stereo view (paper §5), with a view-aware model.
+
+Input: the scene's 3-D edge descriptors (world frame) and, optionally, the 2-D edge masks of the
+rectified pair (edges.StereoEdges); prior knowledge: the object's view-aware model
+(model.ViewModel: descriptors in the object frame, which of them each acquisition view sees,
+and the object's resting poses). Nothing here reads the simulator's state.
+
+1. Scene descriptors on the floor or outside the workspace are dropped; the densest cluster
+   within the object's radius is kept.
+2. Hypotheses: each resting pose x `yaw_steps` yaws, placed on the cluster's centroid. Each
+   hypothesis uses only the model descriptors seen from its viewing direction (the direction
+   of the rig in the object frame picks the nearest acquisition view): a pan face up shows
+   the inner rim and bottom edges, face down the outer bottom edge, so a flipped pose can no
+   longer borrow the edges of the other side.
+3. Coarse alignment per hypothesis: planar ICP (yaw, x, y) against its visible descriptors;
+   score = (fraction of scene descriptors explained) x (fraction of expected model
+   descriptors found), where "expected" leaves out the edges running along the epipolar
+   rows, which stereo cannot triangulate.
+4. Refinement of the best few: 6-D Gauss-Newton on point-to-line residuals (scene point to
+   the model edge through its match, Huber), then jointly with the 2-D chamfer residuals: the
+   visible model descriptors projected into both rectified images against the distance
+   transform of the detected 2-D edges (which do see the edges parallel to the baseline).
+5. The best refined hypothesis by the same score (times the 2-D edge agreement) is returned;
+   too few inliers, too little coverage or a large error make it a failure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from graspexp import se3
+from graspexp.vision.camera import StereoCalibration
+from graspexp.vision.edges import Descriptors, StereoEdges
+from graspexp.vision.model import ViewModel
+
+__all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
+
+
+@dataclass(frozen=True)
+class PoseParams:
+    """Settings (metres, pixels, degrees) of hypotheses, ICP, the 2-D term and failure test."""
+
+    yaw_steps: int = 36
+    workspace: tuple[float, float, float, float] = (0.15, 0.75, -0.40, 0.40)
+    floor_band: float = 0.003
+    max_scene: int = 300
+    vote_scene: int = 100
+    vote_model: int = 250
+    vote_bin: float = 0.004
+    vote_height: float = 0.008
+    coarse_gates: tuple[float, ...] = (0.012, 0.008, 0.006)
+    keep: int = 8
+    fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)
+    joint_caps_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.5, 2.0, 2.0)
+    max_tangent_deg: float = 35.0
+    min_row_angle_deg: float = 20.0
+    inlier_distance: float = 0.004
+    sigma_3d: float = 0.0015
+    sigma_2d_px: float = 1.0
+    coarse_sigma_px: float = 3.0
+    region_px: float = 25.0
+    yaw_search_deg: float = 7.5
+    yaw_search_step_deg: float = 1.5
+    edge_tolerance_px: float = 2.0
+    min_scene: int = 15
+    min_inliers: int = 20
+    min_inlier_fraction: float = 0.4
+    min_coverage: float = 0.3
+    min_edge_fraction: float = 0.75
+    max_rms: float = 0.003
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """object_to_world estimate and its fit quality; `ok` False means pose estimation failed.
+
+    inliers: scene descriptors explained by the model; inlier_fraction: of the scene
+    descriptors near the object; coverage: fraction of the expected model descriptors found in
+    the scene; edge_fraction: of the visible model descriptors on a 2-D edge in both images
+    (1 without images); rms: inlier point-to-line RMS (m); reason: why it failed.
+    """
+
+    ok: bool
+    pose: se3.Pose | None
+    inliers: int
+    inlier_fraction: float
+    coverage: float
+    edge_fraction: float
+    rms: float
+    score: float
+    reason: str = ""
+
+
+def _rot_z(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    r = np.zeros((*np.shape(a), 3, 3))
+    r[..., 0, 0] = c
+    r[..., 0, 1] = -s
+    r[..., 1, 0] = s
+    r[..., 1, 1] = c
+    r[..., 2, 2] = 1.0
+    return r
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    z = np.zeros(v.shape[:-1])
+    return np.stack(
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], -1),
+            np.stack([v[..., 2], z, -v[..., 0]], -1),
+            np.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
+        -2,
+    )
+
+
+def _exp_so3(w: np.ndarray) -> np.ndarray:
+    th = np.linalg.norm(w)
+    if th < 1e-12:
+        return np.eye(3) + _skew(w)
+    k = _skew(w / th)
+    return np.eye(3) + np.sin(th) * k + (1 - np.cos(th)) * (k @ k)
+
+
+def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    h, w = img.shape
+    u = np.clip(u, 0.0, w - 1.001)
+    v = np.clip(v, 0.0, h - 1.001)
+    u0 = u.astype(np.int32)
+    v0 = v.astype(np.int32)
+    fu = u - u0
+    fv = v - v0
+    return (img[v0, u0] * (1 - fu) + img[v0, u0 + 1] * fu) * (1 - fv) + (
+        img[v0 + 1, u0] * (1 - fu) + img[v0 + 1, u0 + 1] * fu
+    ) * fv
+
+
+class _Images:
+    """Distance transforms (px) of the 2-D edges of both rectified images and their gradients,
+    with the rectified projection: X_r = rot^T (X_w - c_left); right camera at +baseline x."""
+
+    def __init__(self, stereo: StereoCalibration, edges: StereoEdges) -> None:
+        self.rot, self.centre = stereo.rect_to_world
+        self.K = stereo.Kr
+        self.baseline = stereo.baseline
+        self.dt = []
+        self.grad = []
+        for m in (edges.left, edges.right):
+            dt = cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 5)
+            self.dt.append(dt)
+            gx = cv2.Sobel(dt, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+            gy = cv2.Sobel(dt, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+            self.grad.append((gx, gy))
+
+        self.region: list[np.ndarray] = []
+
+    def set_region(self, world: np.ndarray, radius_px: float) -> None:
+        """The object's image region: within radius_px of the projections of world points
+        (n, 3); its edge pixels (k, 2) per image are what a hypothesis must explain."""
+        self.region = []
+        xr = self.rect(world)
+        for cam in (0, 1):
+            uv, _ = self.project(xr, cam)
+            dt = self.dt[cam]
+            mask = np.zeros(dt.shape, np.uint8)
+            h, w = dt.shape
+            ij = np.round(uv).astype(int)
+            ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+            mask[ij[ok, 1], ij[ok, 0]] = 1
+            k = 2 * int(radius_px) + 1
+            mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+            vs, us = np.nonzero((mask > 0) & (dt == 0))
+            self.region.append(np.stack([us, vs], 1).astype(float))
+
+    def explained(self, world: np.ndarray, tol_px: float) -> float:
+        """Fraction of the region's edge pixels (both images) within tol_px of a projected
+        world point (n, 3)."""
+        xr = self.rect(world)
+        hit = tot = 0
+        for cam in (0, 1):
+            e = self.region[cam] if self.region else np.zeros((0, 2))
+            if len(e) == 0 or len(world) == 0:
+                continue
+            uv, _ = self.project(xr, cam)
+            d, _ = cKDTree(uv).query(e, distance_upper_bound=tol_px)
+            hit += int(np.isfinite(d).sum())
+            tot += len(e)
+        return hit / tot if tot else 0.0
+
+    def rect(self, world: np.ndarray) -> np.ndarray:
+        return (world - self.centre) @ self.rot
+
+    def project(self, xr: np.ndarray, cam: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (n, 2) and the Jacobian (n, 2, 3) d(pixel)/d(X_r) in camera `cam`."""
+        x = xr[:, 0] - (self.baseline if cam == 1 else 0.0)
+        y, z = xr[:, 1], np.maximum(xr[:, 2], 1e-6)
+        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
+        uv = np.stack([fx * x / z + cx, fy * y / z + cy], 1)
+        jac = np.zeros((len(z), 2, 3))
+        jac[:, 0, 0] = fx / z
+        jac[:, 0, 2] = -fx * x / z**2
+        jac[:, 1, 1] = fy / z
+        jac[:, 1, 2] = -fy * y / z**2
+        return uv, jac
+
+    def distances(self, world: np.ndarray) -> np.ndarray:
+        """Distance (n, 2) in px from each world point's projection to the nearest 2-D edge
+        in the left and the right image."""
+        xr = self.rect(world)
+        out = []
+        for cam in (0, 1):
+            uv, _ = self.project(xr, cam)
+            out.append(_bilinear(self.dt[cam], uv[:, 0], uv[:, 1]))
+        return np.stack(out, 1)
+
+
+class PoseEstimator:
+    """Registers an object's view-aware model to the descriptors of one stereo view.
+
+    vm: the object's model.ViewModel; stereo: the rig's calibration (rectified frames, and the
+    viewing direction of hypotheses).
+    """
+
+    def __init__(
+        self, vm: ViewModel, stereo: StereoCalibration, params: PoseParams = PoseParams()
+    ) -> None:
+        if len(vm.descriptors) < 10:
+            raise ValueError("the visual model has fewer than 10 descriptors")
+        self.vm = vm
+        self.model = vm.descriptors
+        self.stereo = stereo
+        self.params = params
+        self.rig = 0.5 * (stereo.left.centre + stereo.right.centre)
+        self.radius = float(np.max(np.linalg.norm(self.model.positions, axis=1)))
+        self._trees: dict[int, tuple[np.ndarray, cKDTree]] = {}
+        self._cos_gate = np.cos(np.radians(params.max_tangent_deg))
+
+    # -- the model seen from a pose ----------------------------------------------------------
+
+    def _view(self, rot: np.ndarray, tr: np.ndarray) -> int:
+        d = rot.T @ (self.rig - tr)
+        return int(self.vm.nearest_view(d / np.linalg.norm(d))[0])
+
+    def _visible(self, view: int) -> tuple[np.ndarray, cKDTree]:
+        """Indices of the model descriptors seen in acquisition view `view` and their tree."""
+        hit = self._trees.get(view)
+        if hit is None:
+            idx = np.flatnonzero(self.vm.visible[:, view])
+            if len(idx) < 3:
+                idx = np.arange(len(self.model))
+            hit = (idx, cKDTree(self.model.positions[idx]))
+            self._trees[view] = hit
+        return hit
+
+    def _expected(self, idx: np.ndarray, rot: np.ndarray, tr: np.ndarray) -> np.ndarray:
+        """(k,) bool: of the visible descriptors idx, those stereo can triangulate (their
+        image direction is at least `min_row_angle_deg` from the epipolar rows)."""
+        rrot, centre = self.stereo.rect_to_world
+        p = (self.model.positions[idx] @ rot.T + tr - centre) @ rrot
+        t = self.model.tangents[idx] @ rot.T @ rrot
+        z = np.maximum(p[:, 2:3], 1e-6)
+        du = t[:, :2] / z - p[:, :2] * t[:, 2:3] / z**2
+        n = np.linalg.norm(du, axis=1)
+        sin_row = np.abs(du[:, 1]) / np.maximum(n, 1e-12)
+        return (n > 1e-9) & (sin_row > np.sin(np.radians(self.params.min_row_angle_deg)))
+
+    # -- scene -------------------------------------------------------------------------------
+
+    def _scene(self, scene: Descriptors) -> Descriptors:
+        p = self.params
+        x0, x1, y0, y1 = p.workspace
+        pos = scene.positions
+        keep = (
+            (pos[:, 2] > p.floor_band)
+            & (pos[:, 0] >= x0)
+            & (pos[:, 0] <= x1)
+            & (pos[:, 1] >= y0)
+            & (pos[:, 1] <= y1)
+        )
+        return scene.select(keep)
+
+    def _cluster(self, scene: Descriptors) -> Descriptors:
+        """The densest cluster of descriptors within the object's radius."""
+        pos = scene.positions
+        tree = cKDTree(pos[:, :2])
+        counts = np.array([len(v) for v in tree.query_ball_point(pos[:, :2], self.radius)])
+        centre = pos[np.argmax(counts), :2]
+        near = np.linalg.norm(pos[:, :2] - centre, axis=1) < 1.2 * self.radius
+        return scene.select(near)
+
+    # -- matching and scores -----------------------------------------------------------------
+
+    def _match(self, rot, tr, scene: Descriptors, gate: float):
+        """Scene descriptors matched to the visible model at pose (rot, tr): scene mask (n,),
+        model indices (n,) and distances (n,)."""
+        idx, tree = self._visible(self._view(rot, tr))
+        local = (scene.positions - tr) @ rot
+        dist, j = tree.query(local, distance_upper_bound=gate)
+        ok = np.isfinite(dist)
+        mi = idx[np.minimum(j, len(idx) - 1)]
+        tl = scene.tangents @ rot
+        cos = np.abs(np.sum(tl * self.model.tangents[mi], axis=1))
+        return ok & (cos > self._cos_gate), mi, dist
+
+    def _score3d(self, rot, tr, scene: Descriptors, scene_tree: cKDTree):
+        """(inlier mask, fraction of scene explained, fraction of expected model found)."""
+        p = self.params
+        inl, _mi, _d = self._match(rot, tr, scene, p.inlier_distance * 1.25)
+        idx, _tree = self._visible(self._view(rot, tr))
+        exp = idx[self._expected(idx, rot, tr)]
+        if len(exp) == 0:
+            return inl, float(inl.mean()), 0.0
+        mw = self.model.positions[exp] @ rot.T + tr
+        d, _ = scene_tree.query(mw, distance_upper_bound=p.inlier_distance * 1.25)
+        return inl, float(inl.mean()), float(np.mean(np.isfinite(d)))
+
+    def _soft_edges(self, rot, tr, images: _Images | None) -> float:
+        """Mean over the visible model descriptors and both images of exp(-d^2 / 2 s^2), d the
+        distance (px) of the projection to the nearest 2-D edge, s = `coarse_sigma_px`."""
+        if images is None:
+            return 1.0
+        idx, _t = self._visible(self._view(rot, tr))
+        mw = self.model.positions[idx] @ rot.T + tr
+        d = images.distances(mw)
+        fwd = float(np.mean(np.exp(-0.5 * (d / self.params.coarse_sigma_px) ** 2)))
+        return fwd * images.explained(mw, self.params.coarse_sigma_px)
+
+    def _coarse(
+        self, scene: Descriptors, images: _Images | None
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        p = self.params
+        yaws = np.arange(p.yaw_steps) * (2 * np.pi / p.yaw_steps)
+        scene_tree = cKDTree(scene.positions)
+        sub = scene
+        if len(scene) > p.vote_scene:
+            sub = scene.select(np.linspace(0, len(scene) - 1, p.vote_scene).astype(int))
+        hyps = []
+        for sp, _prob in self.vm.stable:
+            r0 = se3.quat_to_matrix(sp.quaternion)
+            for rz in _rot_z(yaws):
+                rot = rz @ r0
+                tr = self._vote_translation(rot, sp.position[2], sub)
+                rot, tr = self._planar_icp(rot, tr, scene)
+                _inl, fs, fm = self._score3d(rot, tr, scene, scene_tree)
+                hyps.append((fs * fm * self._soft_edges(rot, tr, images), rot, tr))
+        hyps.sort(key=lambda h: -h[0])
+        return [(r, t) for _s, r, t in hyps[: p.keep]]
+
+    def _vote_translation(self, rot: np.ndarray, z: float, scene: Descriptors) -> np.ndarray:
+        """Translation (3,) with height z that makes most scene descriptors coincide with a
+        visible model descriptor of similar height and tangent at orientation rot: a Hough
+        vote over x, y (bins of `vote_bin` m, 3 x 3 smoothing), refined by the mean of the
+        votes near the peak."""
+        p = self.params
+        idx, _t = self._visible(self._view(rot, np.r_[scene.positions[:, :2].mean(0), z]))
+        if len(idx) > p.vote_model:
+            idx = idx[np.linspace(0, len(idx) - 1, p.vote_model).astype(int)]
+        m = self.model.positions[idx] @ rot.T
+        mt = self.model.tangents[idx] @ rot.T
+        s = scene.positions
+        ok = np.abs(s[:, None, 2] - (m[None, :, 2] + z)) < p.vote_height
+        ok &= np.abs(scene.tangents @ mt.T) > self._cos_gate
+        v = (s[:, None, :2] - m[None, :, :2])[ok]  # (k, 2) candidate x, y
+        tr = np.array([*s[:, :2].mean(0), z])
+        if len(v) == 0:
+            return tr
+        lo = v.min(axis=0)
+        ij = np.floor((v - lo) / p.vote_bin).astype(int)
+        shape = ij.max(axis=0) + 1
+        hist = np.bincount(ij[:, 0] * shape[1] + ij[:, 1], minlength=shape[0] * shape[1])
+        hist = cv2.blur(hist.reshape(shape).astype(np.float32), (3, 3))
+        peak = np.array(np.unravel_index(np.argmax(hist), hist.shape))
+        c = lo + (peak + 0.5) * p.vote_bin
+        close = np.linalg.norm(v - c, axis=1) < 1.5 * p.vote_bin
+        tr[:2] = v[close].mean(axis=0) if close.any() else c
+        return tr
+
+    def _planar_icp(self, rot, tr, scene: Descriptors):
+        """Yaw and x, y (z and tilt fixed) by weighted 2-D Procrustes on matched pairs."""
+        s = scene.positions
+        for gate in self.params.coarse_gates:
+            ok, mi, _d = self._match(rot, tr, scene, gate)
+            if ok.sum() < 3:
+                continue
+            m = self.model.positions[mi[ok]] @ rot.T + tr
+            a = m[:, :2] - m[:, :2].mean(axis=0)
+            b = s[ok, :2] - s[ok, :2].mean(axis=0)
+            num = np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+            den = np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
+            rz = _rot_z(np.arctan2(num, den))
+            cm = m.mean(axis=0)
+            cs = s[ok].mean(axis=0)
+            rot = rz @ rot
+            new = rz @ (tr - cm) + cm
+            new[:2] += cs[:2] - cm[:2]
+            tr = np.array([new[0], new[1], tr[2]])
+        return rot, tr
+
+    # -- refinement --------------------------------------------------------------------------
+
+    def _normal_3d(self, rot, tr, scene: Descriptors, gate: float, c: np.ndarray):
+        """Normal equations (6, 6), (6,) of the point-to-line residuals / sigma_3d, in the
+        increment (w, v): m -> exp(w) (m - c) + c + v."""
+        ok, mi, _d = self._match(rot, tr, scene, gate)
+        if ok.sum() < 6:
+            return None
+        m = self.model.positions[mi[ok]] @ rot.T + tr
+        u = self.model.tangents[mi[ok]] @ rot.T
+        proj = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
+        r = np.einsum("kij,kj->ki", proj, scene.positions[ok] - m)  # residual s - m, projected
+        # d(m)/d(w, v) = [-skew(m - c), I]; residual = P (s - m) so d r = -P d m.
+        jac = np.concatenate([proj @ _skew(m - c), -proj], axis=2)
+        rn = np.linalg.norm(r, axis=1)
+        hub = self.params.sigma_3d
+        wts = np.where(rn < hub, 1.0, hub / np.maximum(rn, 1e-12)) / self.params.sigma_3d**2
+        a = np.einsum("k,kij,kil->jl", wts, jac, jac)
+        b = np.einsum("k,kij,ki->j", wts, jac, r)
+        return a, b
+
+    def _normal_2d(self, rot, tr, images: _Images, cap: float, c: np.ndarray):
+        idx, _t = self._visible(self._view(rot, tr))
+        m = self.model.positions[idx] @ rot.T + tr
+        xr = images.rect(m)
+        dm = np.concatenate([_skew(m - c) * -1.0, np.broadcast_to(np.eye(3), (len(m), 3, 3))], 2)
+        dxr = np.einsum("ji,kjl->kil", images.rot, dm)  # d X_r = rot^T d m
+        a = np.zeros((6, 6))
+        b = np.zeros(6)
+        n = 0
+        for cam in (0, 1):
+            uv, jp = images.project(xr, cam)
+            r = _bilinear(images.dt[cam], uv[:, 0], uv[:, 1])
+            gx = _bilinear(images.grad[cam][0], uv[:, 0], uv[:, 1])
+            gy = _bilinear(images.grad[cam][1], uv[:, 0], uv[:, 1])
+            ok = r < cap
+            g = np.stack([gx, gy], 1)[ok]
+            jac = np.einsum("ki,kij,kjl->kl", g, jp[ok], dxr[ok])  # (k, 6)
+            w = 1.0 / self.params.sigma_2d_px**2
+            a += w * jac.T @ jac
+            b += w * jac.T @ r[ok]
+            n += int(ok.sum())
+        return a, b, n
+
+    def _yaw_search(self, rot, tr, images: _Images | None):
+        """Turn about the vertical through the visible model's centroid to the best 2-D edge
+        score over +-`yaw_search_deg` (steps of `yaw_search_step_deg`)."""
+        p = self.params
+        if images is None:
+            return rot, tr
+        idx, _t = self._visible(self._view(rot, tr))
+        c = self.model.positions[idx].mean(axis=0) @ rot.T + tr
+        best = (self._soft_edges(rot, tr, images), rot, tr)
+        for d in np.radians(
+            np.arange(-p.yaw_search_deg, p.yaw_search_deg + 1e-9, p.yaw_search_step_deg)
+        ):
+            if d == 0.0:
+                continue
+            rz = _rot_z(d)
+            r2, t2 = rz @ rot, rz @ (tr - c) + c
+            sc = self._soft_edges(r2, t2, images)
+            if sc > best[0]:
+                best = (sc, r2, t2)
+        return best[1], best[2]
+
+    def _refine(self, rot, tr, scene: Descriptors, images: _Images | None):
+        p = self.params
+        rot, tr = self._yaw_search(rot, tr, images)
+        steps = [(g, None) for g in p.fine_gates]
+        if images is not None:
+            steps += [(p.fine_gates[-1], cap) for cap in p.joint_caps_px]
+        for gate, cap in steps:
+            idx, _t = self._visible(self._view(rot, tr))
+            c = self.model.positions[idx].mean(axis=0) @ rot.T + tr
+            a = 1e-6 * np.diag([1.0, 1.0, 1.0, 1e2, 1e2, 1e2]) * 1e4
+            b = np.zeros(6)
+            ne = self._normal_3d(rot, tr, scene, gate, c)
+            if ne is not None:
+                a = a + ne[0]
+                b = b + ne[1]
+            if cap is not None:
+                a2, b2, _n = self._normal_2d(rot, tr, images, cap, c)
+                a, b = a + a2, b + b2
+            if ne is None and cap is None:
+                break
+            delta = -np.linalg.solve(a, b)
+            dr = _exp_so3(delta[:3])
+            rot = dr @ rot
+            tr = dr @ (tr - c) + c + delta[3:]
+        return rot, tr
+
+    # -- the estimate ------------------------------------------------------------------------
+
+    def estimate(
+        self,
+        scene: Descriptors,
+        edges: StereoEdges | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> PoseEstimate:
+        """object_to_world from the scene descriptors (world frame) of one stereo view and,
+        when given, the 2-D edges of its rectified pair."""
+        p = self.params
+        rng = rng or np.random.default_rng(0)
+        sc = self._scene(scene)
+        fail = PoseEstimate(False, None, 0, 0.0, 0.0, 0.0, np.inf, 0.0, "object not visible")
+        if len(sc) < p.min_scene:
+            return fail
+        near = self._cluster(sc)
+        if len(near) < p.min_scene:
+            return fail
+        if len(near) > p.max_scene:
+            near = near.select(np.sort(rng.choice(len(near), p.max_scene, replace=False)))
+        images = None
+        if edges is not None:
+            images = _Images(self.stereo, edges)
+            images.set_region(near.positions, p.region_px)
+        near_tree = cKDTree(near.positions)
+        best = None
+        for rot, tr in self._coarse(near, images):
+            rot, tr = self._refine(rot, tr, near, images)
+            inl, fs, fm = self._score3d(rot, tr, near, near_tree)
+            fe = 1.0
+            if images is not None:
+                idx, _t = self._visible(self._view(rot, tr))
+                dist = images.distances(self.model.positions[idx] @ rot.T + tr)
+                fe = float(np.mean(np.all(dist <= p.edge_tolerance_px, axis=1)))
+            score = fs * fm * fe
+            if best is None or score > best[0]:
+                best = (score, rot, tr, inl, fs, fm, fe)
+        score, rot, tr, inl, fs, fm, fe = best
+        ok, mi, _d = self._match(rot, tr, near, p.inlier_distance)
+        m = self.model.positions[mi[ok]] @ rot.T + tr
+        u = self.model.tangents[mi[ok]] @ rot.T
+        r = near.positions[ok] - m
+        r = r - np.sum(r * u, axis=1, keepdims=True) * u
+        rms = float(np.sqrt(np.mean(np.sum(r * r, axis=1)))) if ok.any() else np.inf
+        ninl = int(inl.sum())
+        pose = se3.Pose(tr.copy(), se3.matrix_to_quat(rot))
+        reason = ""
+        if ninl < p.min_inliers:
+            reason = f"poor fit: {ninl} inliers < {p.min_inliers}"
+        elif fs < p.min_inlier_fraction:
+            reason = f"poor fit: inlier fraction {fs:.2f} < {p.min_inlier_fraction}"
+        elif fm < p.min_coverage:
+            reason = f"poor fit: coverage {fm:.2f} < {p.min_coverage}"
+        elif fe < p.min_edge_fraction:
+            reason = f"poor fit: edge fraction {fe:.2f} < {p.min_edge_fraction}"
+        elif rms > p.max_rms:
+            reason = f"poor fit: rms {rms * 1e3:.1f} mm > {p.max_rms * 1e3:.1f} mm"
+        return PoseEstimate(not reason, pose, ninl, fs, fm, fe, rms, float(score), reason)
+
+
+def pose_error(
+    estimate: se3.Pose, truth: se3.Pose, symmetries: tuple[np.ndarray, ...] = ()
+) -> tuple[float, float]:
+    """Position error (m) and rotation error (rad) of object_to_world, up to symmetries.
+
+    A symmetry q maps the object onto itself, so truth ∘ q is an equally correct pose; the
+    smallest rotation error over them is taken, and the position error is that of the
+    object-frame origin (symmetries here fix the origin).
+    """
+    syms = list(symmetries) or [np.array([1.0, 0.0, 0.0, 0.0])]
+    angles = [se3.quat_angle(estimate.quaternion, se3.quat_mul(truth.quaternion, q)) for q in syms]
+    pos = float(np.linalg.norm(np.asarray(estimate.position) - np.asarray(truth.position)))
+    return pos, float(min(angles))
