@@ -37,6 +37,98 @@ def density_demo(
         _echo(line)
 
 
+ConfigOpt = typer.Option(
+    None, "--config", help="Experiment YAML (default configs/experiment.yaml)."
+)
+OutOpt = typer.Option(None, "--out", help="The object's output folder (default runs/OBJECT/).")
+SeedOpt = typer.Option(None, "--seed", help="Run seed (default: the config's).")
+WorkersOpt = typer.Option(None, "--workers", help="Parallel simulated robots (default: config).")
+ResumeOpt = typer.Option(False, "--resume", help="Continue a killed run from its log.")
+SetOpt = typer.Option([], "--set", help="Override a config key: KEY=VALUE (repeatable).")
+ProgressOpt = typer.Option(
+    None, "--progress/--no-progress", help="Progress bar (default: on a tty)."
+)
+
+
+def _print_summary(summary: dict) -> None:
+    def f(x):
+        return "–" if x is None else f"{x:.3f}"
+
+    typer.echo(
+        f"{summary['object']} {summary['mode']}: s={summary['s']} e_r={summary['e_r']} "
+        f"e_p={summary['e_p']} ignored={summary['ignored']} r_rp={f(summary['r_rp'])} "
+        f"r_r={f(summary['r_r'])} trials={summary['trials']} "
+        f"({summary['trials_per_s']:.2f} trials/s)"
+    )
+    for key in ("log", "summary", "density"):
+        if summary.get(f"{key}_path"):
+            typer.echo(f"  {key}: {summary[key + '_path']}")
+
+
+@app.command("learn")
+def learn_cmd(
+    obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config name."),
+    successes: int = typer.Option(None, help="Successes to collect (default: learn.successes)."),
+    config: Path = ConfigOpt,
+    out: Path = OutOpt,
+    seed: int = SeedOpt,
+    workers: int = WorkersOpt,
+    resume: bool = ResumeOpt,
+    set_: list[str] = SetOpt,
+    progress: bool = ProgressOpt,
+) -> None:
+    """Explore grasps from the initial (vision) density; write the empirical density."""
+    from graspexp import experiment
+
+    summary = experiment.learn(
+        obj, config=config, out=out, seed=seed, workers=workers, resume=resume,
+        successes=successes, overrides=set_, progress=progress,
+    )  # fmt: skip
+    _print_summary(summary)
+
+
+@app.command("evaluate")
+def evaluate_cmd(
+    obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config name."),
+    best_achievable: bool = typer.Option(
+        False, "--best-achievable", help="Best-achievable grasps (paper §5.2) instead of samples."
+    ),
+    successes: int = typer.Option(None, help="Successes to collect (default: evaluate.successes)."),
+    trials: int = typer.Option(
+        None, help="Best-achievable trials (default: best_achievable.trials)."
+    ),
+    config: Path = ConfigOpt,
+    out: Path = OutOpt,
+    seed: int = SeedOpt,
+    workers: int = WorkersOpt,
+    resume: bool = ResumeOpt,
+    set_: list[str] = SetOpt,
+    progress: bool = ProgressOpt,
+) -> None:
+    """Grasp with samples of the empirical density (or its best-achievable grasps)."""
+    from graspexp import experiment
+
+    summary = experiment.evaluate(
+        obj, best_achievable=best_achievable, config=config, out=out, seed=seed,
+        workers=workers, resume=resume, successes=successes, trials=trials, overrides=set_,
+        progress=progress,
+    )  # fmt: skip
+    _print_summary(summary)
+
+
+@app.command("table")
+def table_cmd(
+    runs: list[Path] = typer.Argument(
+        None, metavar="[RUN_DIR ...]", help="Run or object folders (default: runs/)."
+    ),
+    fmt: str = typer.Option("markdown", "--format", help="markdown, csv or json."),
+) -> None:
+    """The Figure 15 table from the logs, beside the paper's numbers."""
+    from graspexp import experiment
+
+    typer.echo(experiment.table(runs or [Path("runs")], fmt), nl=False)
+
+
 @app.command("replay")
 def replay_cmd(
     log: Path = typer.Argument(..., metavar="LOG.mcap", help="A run's trials.mcap."),

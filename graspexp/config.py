@@ -435,3 +435,80 @@ def load_platform(
 ) -> PlatformConfig:
     """configs/platform.yaml (or `path`), validated; ConfigError names the file and key."""
     return load(PlatformConfig, path or CONFIG_DIR / "platform.yaml", overrides)
+
+
+# --------------------------------------------------------------------------- experiment
+
+
+class QuotaSection(Frozen):
+    """A run that goes on until `successes` successes, giving up after `max_trials` trials."""
+
+    successes: Annotated[int, Field(ge=1)] = 20
+    max_trials: Annotated[int, Field(ge=1)] = 3000
+
+
+class BestAchievableSection(Frozen):
+    """Best-achievable grasps (paper §5.2): `trials` trials, each drawing `candidates` grasps
+    from the density, submitted to the planner in decreasing density order."""
+
+    trials: Annotated[int, Field(ge=1)] = 20
+    candidates: Annotated[int, Field(ge=1, le=10000)] = 50
+
+
+class DensitySection(Frozen):
+    """Kernel bandwidths (paper §3.1) and the importance-weight constant C of eq. 15."""
+
+    position_bandwidth_mm: Annotated[float, Field(gt=0.0)] = 10.0
+    orientation_bandwidth_deg: Annotated[float, Field(gt=0.0, lt=180.0)] = 5.0
+    importance_c: Annotated[float, Field(ge=0.0)] | None = None  # None: peak / n (paper §4.4)
+
+
+class PlannerSection(Frozen):
+    """The planner's world model and search."""
+
+    floor_drop_mm: Annotated[float, Field(ge=0.0, le=200.0)] = 30.0
+    time_limit_s: Annotated[float, Field(gt=0.0)] = 0.5
+    resolution: Annotated[float, Field(gt=0.0, le=0.1)] = 0.002
+
+
+class LogSection(Frozen):
+    """What each trial logs besides its record: motion samples every `sample_period_s`."""
+
+    sample_period_s: Annotated[float, Field(gt=0.0)] = 0.02
+    images: bool = False
+
+
+class ExperimentConfig(Frozen):
+    """configs/experiment.yaml: the experiment's defaults; `--set key=value` overrides any key
+    (keys under `platform.` go to the platform file named by `platform`)."""
+
+    object: str = "pan"
+    seed: int = 0
+    workers: Annotated[int, Field(ge=1, le=64)] = 1
+    platform: str = "platform.yaml"
+    fsm: str = "fsm.yaml"
+    learn: QuotaSection = QuotaSection()
+    evaluate: QuotaSection = QuotaSection()
+    best_achievable: BestAchievableSection = BestAchievableSection()
+    density: DensitySection = DensitySection()
+    planner: PlannerSection = PlannerSection()
+    log: LogSection = LogSection()
+
+
+def load_experiment(
+    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> tuple[ExperimentConfig, PlatformConfig, Path]:
+    """The experiment config, its platform config, and the FSM table's path.
+
+    Overrides `platform.a.b=v` go to the platform file; the others to the experiment file.
+    Relative `platform` and `fsm` paths are resolved against the experiment file's folder.
+    """
+    path = Path(path) if path else CONFIG_DIR / "experiment.yaml"
+    mine = [o for o in overrides if not o.strip().startswith("platform.")]
+    theirs = [o.strip()[len("platform.") :] for o in overrides if o.strip().startswith("platform.")]
+    cfg = load(ExperimentConfig, path, mine)
+    platform_path = (path.parent / cfg.platform).resolve()
+    fsm_path = (path.parent / cfg.fsm).resolve()
+    if not fsm_path.is_file():
+        raise ConfigError(f"{path}: fsm: {cfg.fsm!r} not found")
+    return cfg, load_platform(platform_path, theirs), fsm_path

@@ -367,3 +367,197 @@ def summarize_run(
         "timing": timing,
         "trial_wall_s": float(sum(r.get("wall_s") or 0.0 for r in records)),
     }
+
+
+# --------------------------------------------------------------------------- the commands
+
+DENSITY_DIR = "densities"
+
+
+def object_dir(obj: str, out: Path | None) -> Path:
+    """The object's output folder: runs/OBJECT/ unless --out says otherwise."""
+    return Path(out) if out is not None else Path("runs") / Path(obj).stem
+
+
+def density_path(obj_dir: Path, kind: str) -> Path:
+    """Where the object's `initial` or `empirical` density lives."""
+    return obj_dir / DENSITY_DIR / f"{kind}.npz"
+
+
+def _setup(obj: str, config: Path | None, overrides, seed, workers):
+    from graspexp.config import load_experiment
+    from graspexp.objects import object_config_path
+
+    object_config_path(obj)  # an unknown object fails here, before anything is written
+    cfg, platform, fsm_path = load_experiment(config, list(overrides))
+    seed = cfg.seed if seed is None else int(seed)
+    workers = cfg.workers if workers is None else int(workers)
+    config_dict = {
+        "experiment": cfg.model_dump(mode="json"),
+        "platform": platform.model_dump(mode="json"),
+        "fsm": str(fsm_path),
+    }
+    return cfg, seed, workers, config_dict
+
+
+def _finish(summary: dict, spec: RunSpec, **paths: Path) -> dict:
+    summary["log_path"] = str(spec.log_path)
+    summary["summary_path"] = str(spec.summary_path)
+    for k, v in paths.items():
+        summary[f"{k}_path"] = str(v)
+    spec.summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
+    """The object's initial density h (paper §4.3), loaded from `path` or built and saved there.
+
+    Built from the cameras only: the object's visual model (3-D edge descriptors accumulated
+    over views of the object turned in front of the rig) gives grasps across each edge.
+    """
+    from graspexp.config import DensitySection, PlatformConfig
+    from graspexp.density import GraspDensity
+
+    if path.is_file():
+        return GraspDensity.load(path)
+    from graspexp.objects import load_object
+    from graspexp.scene import build_scene
+    from graspexp.vision.initial import initial_density
+    from graspexp.vision.model import visual_model
+
+    platform = PlatformConfig.model_validate(config["platform"]) if config else None
+    dens = DensitySection.model_validate(config["experiment"]["density"]) if config else None
+    model = load_object(obj)
+    scene = build_scene(model, platform)
+    try:
+        descriptors = visual_model(model, scene.model, scene.data)
+    finally:
+        scene.close()
+    bandwidths = {}
+    if dens is not None:
+        bandwidths = {
+            "position_bandwidth": dens.position_bandwidth_mm / 1000.0,
+            "orientation_bandwidth": float(np.radians(dens.orientation_bandwidth_deg)),
+        }
+    h = initial_density(descriptors, np.random.default_rng(seed), **bandwidths)
+    h.save(path)
+    return h
+
+
+def learn(
+    obj: str,
+    *,
+    config: Path | None = None,
+    out: Path | None = None,
+    seed: int | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    successes: int | None = None,
+    overrides=(),
+    progress: bool | None = None,
+) -> dict:
+    """Explore grasps drawn from the initial density until the quota of successes, then build
+    the empirical density from the successes with importance weights 1 / (h(x) + C) (eq. 15).
+    """
+    from graspexp.density import GraspDensity
+
+    cfg, seed, workers, config_dict = _setup(obj, config, overrides, seed, workers)
+    root = object_dir(obj, out)
+    initial_path = density_path(root, "initial")
+    initial = ensure_initial_density(obj, initial_path, config_dict)
+    spec = RunSpec(
+        object=obj, mode="initial", run_dir=root / "initial", density_path=initial_path,
+        seed=seed, workers=workers, max_trials=cfg.learn.max_trials,
+        successes=successes if successes is not None else cfg.learn.successes,
+        config=config_dict,
+    )  # fmt: skip
+    summary = run(spec, resume=resume, progress=progress)
+    grasps = [r["grasp_in_object"] for r in read_trials(spec.log_path) if r["outcome"] == "s"]
+    if not grasps:
+        raise GraspexpError(
+            f"{spec.log_path}: no successful grasp in {summary['trials']} trials: "
+            "no empirical density can be built"
+        )
+    empirical = GraspDensity.importance_weighted(
+        np.array([g["position"] for g in grasps]),
+        np.array([g["quaternion"] for g in grasps]),
+        initial,
+        c=cfg.density.importance_c,
+    )
+    empirical_path = density_path(root, "empirical")
+    empirical.save(empirical_path)
+    return _finish(summary, spec, density=empirical_path)
+
+
+def evaluate(
+    obj: str,
+    *,
+    best_achievable: bool = False,
+    config: Path | None = None,
+    out: Path | None = None,
+    seed: int | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    successes: int | None = None,
+    trials: int | None = None,
+    overrides=(),
+    progress: bool | None = None,
+) -> dict:
+    """Grasp with the empirical density: random samples until `successes` successes, or
+    (best_achievable) `trials` counted trials of the best reachable grasp (paper §5.2)."""
+    cfg, seed, workers, config_dict = _setup(obj, config, overrides, seed, workers)
+    root = object_dir(obj, out)
+    path = density_path(root, "empirical")
+    if not path.is_file():
+        raise GraspexpError(f"{path}: no empirical density; run `graspexp learn {obj}` first")
+    if best_achievable:
+        if successes is not None:
+            raise ConfigError("--best-achievable runs a number of --trials, not --successes")
+        spec = RunSpec(
+            object=obj, mode="best_achievable", run_dir=root / "best_achievable",
+            density_path=path, seed=seed, workers=workers,
+            max_trials=max(cfg.evaluate.max_trials, 10 * (trials or cfg.best_achievable.trials)),
+            trials=trials if trials is not None else cfg.best_achievable.trials,
+            config=config_dict,
+        )  # fmt: skip
+    else:
+        if trials is not None:
+            raise ConfigError("--trials goes with --best-achievable; use --successes")
+        spec = RunSpec(
+            object=obj, mode="empirical", run_dir=root / "empirical", density_path=path,
+            seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
+            successes=successes if successes is not None else cfg.evaluate.successes,
+            config=config_dict,
+        )  # fmt: skip
+    return _finish(run(spec, resume=resume, progress=progress), spec)
+
+
+def find_logs(paths: list[Path]) -> list[Path]:
+    """Every run log under the given run or object folders (or the logs themselves)."""
+    found: list[Path] = []
+    for p in paths:
+        p = Path(p)
+        if p.is_file():
+            found.append(p)
+        elif p.is_dir():
+            found += sorted(p.rglob(LOG_NAME))
+        else:
+            raise GraspexpError(f"{p}: no such run folder or log")
+    if not found:
+        raise GraspexpError(f"no {LOG_NAME} under {', '.join(str(p) for p in paths)}")
+    return found
+
+
+def table(paths: list[Path], fmt: str = "markdown") -> str:
+    """The Figure 15 table computed from the logs under `paths`, beside the paper's."""
+    from graspexp.log import scan
+
+    if fmt not in ("markdown", "csv", "json"):
+        raise GraspexpError(f"--format {fmt!r}: expected markdown, csv or json")
+    runs = []
+    for log in find_logs(paths):
+        s = scan(log)
+        if s.header is None:
+            raise GraspexpError(f"{log}: the log has no run header")
+        runs.append((s.header["object"], s.header["mode"], s.trials))
+    return report.format_table(report.table_rows(runs), fmt)

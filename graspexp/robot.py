@@ -75,7 +75,8 @@ def path_trajectory(waypoints: np.ndarray, duration: float, period: float) -> np
 @dataclass(frozen=True)
 class Samples:
     """Decimated log of a primitive: t (n,) s, q (n, 6) rad, ft (n, 6) N and N m in the sensor
-    frame (force then torque), gap (n,) m, residual (n, 2) |r_F| N and |r_tau| N m."""
+    frame (force then torque), gap (n,) m, residual (n, 6) measured minus expected wrench
+    (N, N m; sensor frame)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -85,7 +86,7 @@ class Samples:
 
     @classmethod
     def empty(cls) -> Samples:
-        return cls(np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 2)))
+        return cls(np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
 
     def __len__(self) -> int:
         return len(self.t)
@@ -448,7 +449,7 @@ class Robot:
         q_log = np.empty((k, 6))
         ft_log = np.empty((k, 6))
         gap_log = np.empty(k)
-        res_log = np.empty((k, 2))
+        res_log = np.empty((k, 6))
         ctrl = d.ctrl
         qpos = d.qpos
         sens = d.sensordata
@@ -478,13 +479,11 @@ class Robot:
                     collision = Collision(float(d.time), r[:3].copy(), r[3:].copy(), name)
                     ended = "collision"
             if i % dec == 0 or collision is not None:
-                r = w @ sens[sl]
                 t_log[j] = d.time
                 q_log[j] = qpos[arm_q]
                 ft_log[j] = sens[sl][:6]
                 gap_log[j] = sens[gap_i]
-                res_log[j, 0] = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-                res_log[j, 1] = np.sqrt(r[3] * r[3] + r[4] * r[4] + r[5] * r[5])
+                res_log[j] = w @ sens[sl]
                 j += 1
             if collision is not None:
                 # Stop: hold the arm where it is.

@@ -171,7 +171,10 @@ def test_free_motion_stays_below_the_collision_threshold(robot, platform):
     sol = robot.kin.solve(target, robot.scene.arm_q())
     res = robot.move_joints(sol.q, monitor=True)
     assert res.ended == "done"
-    assert res.samples.residual[:, 0].max() < 0.5 * platform.ft.force_threshold_n
+    assert (
+        np.linalg.norm(res.samples.residual[:, :3], axis=1).max()
+        < 0.5 * platform.ft.force_threshold_n
+    )
 
 
 # -- a scripted grasp of the pan's handle ------------------------------------------------------

@@ -1,0 +1,366 @@
+"""One grasp trial (paper §5.1): the state handlers the FSM of configs/fsm.yaml calls.
+
+estimate pose -> sample (or choose) a grasp -> plan -> approach -> close -> lift -> drop.
+
+`GraspTrials` is the TrialRunner of graspexp/experiment.py: one simulated robot with its scene,
+planner, perception and density, running trials one after another. It keeps the chain's state
+between trials: the latest pose estimate, and the state the next trial starts at (the FSM
+table's `restart`), so that after a planner rejection the next trial samples a new grasp on the
+same estimate, and after an error that may have moved the object it estimates anew.
+
+What the robot knows: the images (pose estimate), its joint encoders, the F/T sensor, the
+finger gap. What only the supervisor knows (ground truth): the object's true pose and the true
+contacts; the supervisor uses them to report collisions the robot missed, and to re-place the
+object when it lands out of reach or out of view. Nothing of it reaches the estimate, the
+density or the planner.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from graspexp.config import ExperimentConfig, PlatformConfig
+from graspexp.density import GraspDensity
+from graspexp.fsm import StateMachine
+from graspexp.log import TrialLog
+from graspexp.planner import Planner, PlanResult
+from graspexp.robot import PrimitiveResult, Robot, robot_contacts
+from graspexp.se3 import Pose, quat_angle
+
+#: A grasp on an object lying still that moves it more than this before the fingers close was a
+#: collision (the supervisor saw the gripper knock the object).
+SUPERVISOR_SHIFT_M = 0.010
+SUPERVISOR_TURN_RAD = np.radians(8.0)
+#: After this many trials in a row without an inverse-kinematics solution the supervisor moves
+#: the object (it lies out of the arm's reach for the density's grasps).
+MAX_NO_IK_STREAK = 25
+
+
+@dataclass
+class TrialContext:
+    """What one trial knows as it runs through the states."""
+
+    tlog: TrialLog
+    rng: np.random.Generator
+    t0: float  # simulated time (s) at the trial's start
+    grasp_in_object: Pose | None = None
+    grasp_in_world: Pose | None = None
+    density_value: float | None = None
+    approach: np.ndarray | None = None  # (k, 6) joint waypoints pre-grasp -> grasp
+    plan: PlanResult | None = None
+    object_before_close: Pose | None = None
+    payload_mass: float | None = None
+    events: dict = field(default_factory=dict)
+    timing: dict = field(
+        default_factory=lambda: {"physics_s": 0.0, "perception_s": 0.0, "planning_s": 0.0}
+    )
+
+
+class GraspTrials:
+    """A simulated robot playing with one object (a TrialRunner).
+
+    spec: the experiment's RunSpec (object, mode, density path, config dict).
+    """
+
+    def __init__(self, spec, worker: int = 0, *, perception=None) -> None:
+        from graspexp.objects import load_object
+        from graspexp.scene import build_scene
+
+        cfg = spec.config
+        self.cfg = ExperimentConfig.model_validate(cfg["experiment"])
+        self.platform = PlatformConfig.model_validate(cfg["platform"])
+        self.fsm = StateMachine.from_yaml(cfg["fsm"])
+        self.mode = spec.mode
+        self.obj = load_object(spec.object)
+        self.scene = build_scene(self.obj, self.platform)
+        self.robot = Robot(self.scene, self.platform)
+        pc = self.cfg.planner
+        self.planner = Planner(
+            self.scene.model,
+            floor_drop=pc.floor_drop_mm / 1000.0,
+            finger_opening=self.platform.gripper.max_opening / 2.0,
+            resolution=pc.resolution,
+            time_limit=pc.time_limit_s,
+        )
+        self._perception = perception
+        self._fk_data = mujoco.MjData(self.scene.model)
+        geom_bodies = self.scene.model.geom_bodyid[self.scene.ids.robot_geoms]
+        self._link_bodies = sorted({int(b) for b in geom_bodies})
+        self.density = GraspDensity.load(spec.density_path)
+        self.start = self.fsm.initial
+        self.relocate = True
+        self.estimate: Pose | None = None
+        self.no_ik_streak = 0
+        self.handlers = {
+            "estimate_pose": self.estimate_pose,
+            "sample_grasp": self.sample_grasp,
+            "plan": self.plan,
+            "approach": self.approach,
+            "close": self.close_fingers,
+            "lift": self.lift,
+            "drop": self.drop,
+        }
+
+    # -- the runner's interface -------------------------------------------------------------
+
+    def run(self, tlog: TrialLog, seed: int) -> dict:
+        rng = np.random.default_rng(seed)
+        self.robot.rng = rng
+        d = self.scene.data
+        wall0 = time.perf_counter()
+        if self.relocate:
+            t = time.perf_counter()
+            placed = self.robot.drop_object_randomly(rng)
+            self._physics(time.perf_counter() - t, None)
+            if not placed.ok:
+                tlog.text(0.0, f"supervisor could not place the object: {placed.reasons}", 3)
+            self.start = self.fsm.initial
+            self.relocate = False
+        ctx = TrialContext(tlog=tlog, rng=rng, t0=float(d.time))
+        self._supervisor_relocates = False
+        true_start = self.scene.object_pose()
+        result = self.fsm.run(
+            self.handlers,
+            ctx,
+            start=self.start,
+            on_transition=tlog.on_transition,
+            clock=lambda: float(d.time) - ctx.t0,
+        )
+        estimate_used = self.estimate
+        self.start = result.restart
+        self.relocate = result.relocate or self._supervisor_relocates
+        if result.reason == "no_ik":
+            self.no_ik_streak += 1
+            if self.no_ik_streak >= MAX_NO_IK_STREAK:
+                self.relocate, self.no_ik_streak = True, 0
+        else:
+            self.no_ik_streak = 0
+        if result.restart == self.fsm.initial or self.relocate:
+            self.estimate = None
+        record = {
+            "outcome": result.outcome,
+            "reason": result.reason,
+            "path": list(result.path),
+            "grasp_in_object": ctx.grasp_in_object,
+            "grasp_in_world": ctx.grasp_in_world,
+            "object_to_world_true": true_start,
+            "object_to_world_estimated": estimate_used,
+            "density_value": ctx.density_value,
+            "plan": None if ctx.plan is None else ctx.plan.to_dict(),
+            "payload_mass": ctx.payload_mass,
+            "sim_s": float(d.time) - ctx.t0,
+            "timing": ctx.timing,
+            "wall_s": time.perf_counter() - wall0,
+            **ctx.events,
+        }
+        return record
+
+    def shutdown(self) -> None:
+        """Free the renderer and the scene."""
+        self.scene.close()
+
+    # -- helpers ------------------------------------------------------------------------------
+
+    def _physics(self, seconds: float, ctx: TrialContext | None) -> None:
+        if ctx is not None:
+            ctx.timing["physics_s"] += seconds
+
+    def _do(self, ctx: TrialContext, primitive, *args, **kwargs) -> PrimitiveResult:
+        """Run a robot primitive, log its samples, count its time as physics."""
+        t = time.perf_counter()
+        res = primitive(*args, **kwargs)
+        ctx.timing["physics_s"] += time.perf_counter() - t
+        self._log_samples(ctx, res)
+        return res
+
+    def _log_samples(self, ctx: TrialContext, res: PrimitiveResult) -> None:
+        s = res.samples
+        period = self.cfg.log.sample_period_s
+        last = -np.inf
+        for i in range(len(s)):
+            t = float(s.t[i]) - ctx.t0
+            if t - last < period - 1e-9:
+                continue
+            last = t
+            ctx.tlog.joints(t, s.q[i])
+            ctx.tlog.ft(
+                t, s.ft[i, :3], s.ft[i, 3:],
+                residual_force=s.residual[i, :3], residual_torque=s.residual[i, 3:],
+            )  # fmt: skip
+            ctx.tlog.gripper(t, float(s.gap[i]))
+            ctx.tlog.frames(t, self._link_poses(s.q[i], float(s.gap[i])))
+        now = float(self.scene.data.time) - ctx.t0
+        ctx.tlog.frames(now, {"object": self.scene.object_pose()})
+        if res.collision is not None:
+            t = float(res.collision.time) - ctx.t0
+            ctx.tlog.text(t, f"F/T collision during {res.primitive}", 3)
+
+    def _link_poses(self, q: np.ndarray, gap: float) -> dict[str, Pose]:
+        """World poses of the robot's bodies at arm joints q (6,) and finger gap (m)."""
+        m, d, ids = self.scene.model, self._fk_data, self.scene.ids
+        d.qpos[ids.arm_qpos] = q
+        d.qpos[ids.finger_qpos] = gap / 2.0
+        mujoco.mj_kinematics(m, d)
+        return {
+            m.body(b).name: Pose(d.xpos[b].copy(), d.xquat[b].copy()) for b in self._link_bodies
+        }
+
+    # -- the states -------------------------------------------------------------------------
+
+    @property
+    def perception(self):
+        """The stereo pose estimator (built on first use: it loads the visual model)."""
+        if self._perception is None:
+            from graspexp.vision import Perception
+
+            self._perception = Perception(self.obj, self.scene.model)
+        return self._perception
+
+    def estimate_pose(self, ctx: TrialContext) -> str:
+        """Park the arm out of view, take a stereo pair, estimate the object's pose."""
+        self._do(ctx, self.robot.park)
+        t = time.perf_counter()
+        est = self.perception.estimate(self.scene.data)
+        ctx.timing["perception_s"] += time.perf_counter() - t
+        now = float(self.scene.data.time) - ctx.t0
+        if not est.ok:
+            ctx.events["perception"] = {"reason": est.reason}
+            self.estimate = None
+            return "failed"
+        self.estimate = est.pose
+        ctx.tlog.pose(now, "object_estimated", est.pose)
+        ctx.tlog.pose(now, "object_true", self.scene.object_pose())
+        return "ok"
+
+    def _grasp_candidates(self, n: int, rng: np.random.Generator):
+        positions, quats = self.density.sample(n, rng)
+        values = self.density.evaluate(positions, quats)
+        return positions, quats, np.atleast_1d(values)
+
+    def _ik_approach(self, grasp_in_world: Pose, rng: np.random.Generator):
+        """Joint waypoints of the straight approach pre-grasp -> grasp, or None (no IK)."""
+        dist = self.platform.motion.pregrasp_distance
+        pre = grasp_in_world @ Pose(np.array([0.0, 0.0, -dist]), np.array([1.0, 0, 0, 0]))
+        sol = self.robot.kin.solve(pre, self.scene.arm_q(), rng)
+        if sol is None:
+            return None
+        return self.robot.kin.line(sol.q, grasp_in_world, self.platform.motion.line_step)
+
+    def sample_grasp(self, ctx: TrialContext) -> str:
+        """A grasp from the density aligned with the estimate; in best-achievable mode the
+        first of `candidates` samples, in decreasing density order, that the arm can reach
+        (an IK solution for the pre-grasp and the straight approach)."""
+        est = self.estimate
+        if self.mode != "best_achievable":
+            p, q, v = self._grasp_candidates(1, ctx.rng)
+            order = [0]
+        else:
+            p, q, v = self._grasp_candidates(self.cfg.best_achievable.candidates, ctx.rng)
+            order = np.argsort(-v, kind="stable")
+        t = time.perf_counter()
+        try:
+            for rank, i in enumerate(order):
+                g = Pose(p[i], q[i])
+                gw = est @ g
+                approach = self._ik_approach(gw, ctx.rng)
+                if self.mode == "best_achievable" and approach is None:
+                    continue
+                ctx.grasp_in_object, ctx.grasp_in_world = g, gw
+                ctx.density_value = float(v[i])
+                ctx.approach = approach
+                ctx.events["candidate_rank"] = rank
+                ctx.tlog.pose(float(self.scene.data.time) - ctx.t0, "grasp", gw)
+                return "ok"
+        finally:
+            ctx.timing["planning_s"] += time.perf_counter() - t
+        return "none"
+
+    def plan(self, ctx: TrialContext) -> str:
+        """IK, then the planner: grasp and approach collision-free in the planner's world
+        (object at its estimated pose, floor lowered), and a path from here to the pre-grasp."""
+        if ctx.approach is None:
+            return "no_ik"
+        t = time.perf_counter()
+        self.planner.set_object_pose(self.estimate)
+        seed = int(ctx.rng.integers(2**31 - 1))
+        res = self.planner.plan_grasp(self.scene.arm_q(), ctx.approach, seed=seed)
+        ctx.timing["planning_s"] += time.perf_counter() - t
+        ctx.plan = res
+        fields = {k: v for k, v in res.to_dict().items() if k != "status"}
+        ctx.tlog.plan(float(self.scene.data.time) - ctx.t0, res.status, **fields)
+        if res.status == "collision_self":
+            return "no_path"
+        return res.status
+
+    def _supervisor_saw_collision(self, ctx: TrialContext) -> bool:
+        """Ground truth, as the human supervisor sees it: the object was knocked (moved) before
+        the fingers closed, or an arm or gripper part other than the pads touches it."""
+        before = ctx.object_before_close
+        now = self.scene.object_pose()
+        moved = before is not None and (
+            np.linalg.norm(now.position - before.position) > SUPERVISOR_SHIFT_M
+            or float(quat_angle(now.quaternion, before.quaternion)) > SUPERVISOR_TURN_RAD
+        )
+        touching = [
+            c
+            for c in robot_contacts(self.scene)
+            if c.other_geom != "floor" or "finger" not in c.robot_geom  # fingertips may dip
+        ]  # into the foam (paper §5.1); anything else touching floor or object collided
+        if moved or touching:
+            ctx.events["supervisor"] = {
+                "moved": bool(moved),
+                "contacts": sorted({f"{c.robot_geom}/{c.other_geom}" for c in touching}),
+            }
+            return True
+        return False
+
+    def approach(self, ctx: TrialContext) -> str:
+        ctx.object_before_close = self.scene.object_pose()
+        path = ctx.plan.path[1:] if ctx.plan is not None and ctx.plan.path is not None else None
+        res = self._do(ctx, self.robot.follow_path, path, monitor=True, name="approach")
+        if res.ended == "collision":
+            return "ft_collision"
+        res = self._do(
+            ctx, self.robot.follow_path, ctx.approach[1:], monitor=True, name="approach",
+            duration=max(0.1, 1.875 * self.platform.motion.pregrasp_distance
+                         / self.platform.motion.approach_speed),
+        )  # fmt: skip
+        if res.ended == "collision":
+            return "ft_collision"
+        if self._supervisor_saw_collision(ctx):
+            return "supervisor_collision"
+        return "ok"
+
+    def close_fingers(self, ctx: TrialContext) -> str:
+        res = self._do(ctx, self.robot.close_gripper)
+        if res.ended == "collision":
+            return "ft_collision"
+        if res.ended == "void":
+            return "void"
+        return "ok"
+
+    def lift(self, ctx: TrialContext) -> str:
+        res = self._do(ctx, self.robot.lift)
+        ctx.payload_mass = res.payload_mass
+        return "ok" if res.ended == "held" else "slipped"
+
+    def drop(self, ctx: TrialContext) -> str:
+        """Move about 0.5 m above the floor, open, let the object land in its next pose."""
+        res = self._do(ctx, self.robot.move_to_drop)
+        self._do(ctx, self.robot.open_gripper)
+        t = time.perf_counter()
+        settled = self.robot.settle()
+        ctx.timing["physics_s"] += time.perf_counter() - t
+        if self.robot.check_placement():  # out of the area, view or reach:
+            self._supervisor_relocates = True  # the supervisor moves it before the next trial
+        ctx.events["settled"] = bool(settled.settled)
+        return "ok" if res.ok else "failed"
+
+
+def make_runner(spec, worker: int) -> GraspTrials:
+    """The experiment's runner factory (RunSpec.runner)."""
+    return GraspTrials(spec, worker)

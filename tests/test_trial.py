@@ -1,0 +1,101 @@
+"""Staged trials: outcome classification of the whole state machine on the simulated robot.
+
+The pose estimate is given (the true resting pose) so that these tests isolate the trial's
+classification from vision, which tests/test_vision_*.py test on their own. Each density has a
+single, very narrow kernel: the trial's grasp is the staged one.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graspexp.config import load_experiment
+from graspexp.density import GraspDensity
+from graspexp.experiment import RunSpec
+from graspexp.log import TrialLog
+from graspexp.robot import TOP_DOWN
+from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
+
+pytest.importorskip("graspexp.objects")
+from graspexp.trial import GraspTrials
+
+ACROSS_HANDLE = quat_mul(TOP_DOWN, axis_angle_to_quat([0, 0, 1], np.pi / 2))
+
+
+@pytest.fixture(scope="module")
+def config():
+    cfg, platform, fsm = load_experiment()
+    return {
+        "experiment": cfg.model_dump(mode="json"),
+        "platform": platform.model_dump(mode="json"),
+        "fsm": str(fsm),
+    }
+
+
+def staged(tmp_path: Path, config: dict, grasp_position, quaternion=ACROSS_HANDLE, mode="initial"):
+    path = tmp_path / "density.npz"
+    GraspDensity(
+        np.array([grasp_position]), np.asarray(quaternion)[None],
+        position_bandwidth=0.0005, orientation_bandwidth=math.radians(0.5),
+    ).save(path)  # fmt: skip
+    spec = RunSpec(object="pan", mode=mode, run_dir=tmp_path / "run", density_path=path, seed=0,
+                   workers=1, max_trials=10, trials=1, config=config)  # fmt: skip
+    runner = GraspTrials(spec)
+    runner.scene.set_object_pose(Pose(np.array([0.45, 0.05, 0.01]), np.array([1.0, 0, 0, 0])))
+    runner.robot.settle()
+    runner.estimate = runner.scene.object_pose()  # staged: vision is tested elsewhere
+    runner.start, runner.relocate = "sample_grasp", False
+    return runner
+
+
+def run_one(runner, seed=1):
+    tlog = TrialLog(0)
+    return runner.run(tlog, seed), tlog
+
+
+def test_handle_grasp_succeeds_and_lifts_the_pan(tmp_path, config):
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    rec, tlog = run_one(runner)
+    assert (rec["outcome"], rec["reason"]) == ("s", "success")
+    assert rec["path"] == ["sample_grasp", "plan", "approach", "close", "lift", "drop", "success"]
+    assert rec["payload_mass"] == pytest.approx(runner.obj.mass, rel=0.1)
+    # After the drop the next trial estimates the pose anew.
+    assert runner.start == "estimate_pose"
+    topics = {m[0] for m in tlog.messages}
+    assert {"/graspexp/state", "/graspexp/joints", "/graspexp/ft", "/tf"} <= topics
+
+
+def test_grasp_into_the_floor_is_a_planner_error(tmp_path, config):
+    runner = staged(tmp_path, config, [0.0, 0.15, -0.04])
+    rec, _ = run_one(runner)
+    assert (rec["outcome"], rec["reason"]) == ("e_p", "planner_collision_floor")
+    assert rec["sim_s"] == 0.0  # rejected before the arm moved
+    assert runner.start == "sample_grasp"  # the object did not move: same estimate, new grasp
+
+
+def test_grasp_into_the_pan_bottom_is_a_planner_error(tmp_path, config):
+    rec, _ = run_one(staged(tmp_path, config, [0.0, 0.0, 0.0]))
+    assert (rec["outcome"], rec["reason"]) == ("e_p", "planner_collision_object")
+
+
+def test_grasp_into_thin_air_is_void(tmp_path, config):
+    rec, _ = run_one(staged(tmp_path, config, [0.0, 0.30, 0.03]))
+    assert (rec["outcome"], rec["reason"]) == ("e_r", "void_grasp")
+    assert rec["path"][-2] == "close"
+
+
+def test_a_wrong_estimate_drives_the_fingers_into_the_handle_ft_collision(tmp_path, config):
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    true = runner.estimate
+    # The estimate lies 3 cm too low: the planner sees a free grasp, the fingers hit the handle.
+    runner.estimate = Pose(true.position - np.array([0.0, 0.0, 0.03]), true.quaternion)
+    rec, tlog = run_one(runner)
+    assert (rec["outcome"], rec["reason"]) == ("e_r", "ft_collision")
+    assert rec["path"][-2] == "approach"
+    logged = [m[3]["message"] for m in tlog.messages if m[0] == "/graspexp/log"]
+    assert any("F/T collision" in text for text in logged)
+    # The collision was caught early: the pan barely moved.
+    moved = np.linalg.norm(runner.scene.object_pose().position - true.position)
+    assert moved < 0.005
