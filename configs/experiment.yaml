@@ -27,5 +27,5 @@ planner:
   resolution: 0.002
 
 log:
-  sample_period_s: 0.02      # joint, F/T and finger-gap samples during motion
+  sample_period_s: 0.04      # joint, F/T, finger-gap and link-pose samples during motion
   images: false              # log the stereo pair of each pose estimate

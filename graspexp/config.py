@@ -474,7 +474,7 @@ class PlannerSection(Frozen):
 class LogSection(Frozen):
     """What each trial logs besides its record: motion samples every `sample_period_s`."""
 
-    sample_period_s: Annotated[float, Field(gt=0.0)] = 0.02
+    sample_period_s: Annotated[float, Field(gt=0.0)] = 0.04
     images: bool = False
 
 

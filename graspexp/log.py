@@ -62,6 +62,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 
 from graspexp.errors import LogError
 from graspexp.fsm import OUTCOMES
@@ -349,8 +350,23 @@ def to_json_value(value: Any) -> Any:
     raise TypeError(f"cannot log a value of type {type(value).__name__}")
 
 
+def _json_default(value: Any) -> Any:
+    """What orjson cannot encode itself, as to_json_value would give it."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Pose) or isinstance(value, Mapping) or hasattr(value, "_asdict"):
+        return to_json_value(value)
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        return base64.b64encode(bytes(value)).decode("ascii")
+    raise TypeError(f"cannot log a value of type {type(value).__name__}")
+
+
 def _dumps(value: Any) -> bytes:
-    return json.dumps(to_json_value(value), separators=(",", ":"), allow_nan=False).encode()
+    """Compact JSON, as json.dumps(to_json_value(value)) but several times faster (orjson
+    encodes numpy arrays itself; non-finite floats become null either way)."""
+    return orjson.dumps(
+        value, default=_json_default, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+    )
 
 
 def foxglove_time(ns: int) -> dict:
