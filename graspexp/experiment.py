@@ -256,17 +256,21 @@ class _Progress:
             self.bar.stop()
 
 
+def _refuse_existing(spec: RunSpec, resume: bool) -> None:
+    if spec.log_path.exists() and not resume:
+        raise GraspexpError(
+            f"{spec.log_path} exists: pass --resume to continue that run, or choose another --out"
+        )
+
+
 def run(spec: RunSpec, *, resume: bool = False, progress: bool | None = None) -> dict:
     """Run (or resume) one run to its quota; write and return its summary.
 
     A run folder that already holds a log is refused unless `resume`. Progress goes to stderr
     when it is a terminal (or when `progress` says so).
     """
+    _refuse_existing(spec, resume)
     spec.run_dir.mkdir(parents=True, exist_ok=True)
-    if spec.log_path.exists() and not resume:
-        raise GraspexpError(
-            f"{spec.log_path} exists: pass --resume to continue that run, or choose another --out"
-        )
     t0 = time.perf_counter()
     logging_s = 0.0
     with RunLog(spec.log_path, spec.header(), resume=resume) as log:
@@ -440,6 +444,7 @@ def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
             "orientation_bandwidth": float(np.radians(dens.orientation_bandwidth_deg)),
         }
     h = initial_density(descriptors, np.random.default_rng(seed), **bandwidths)
+    path.parent.mkdir(parents=True, exist_ok=True)
     h.save(path)
     return h
 
@@ -464,13 +469,14 @@ def learn(
     cfg, seed, workers, config_dict = _setup(obj, config, overrides, seed, workers)
     root = object_dir(obj, out)
     initial_path = density_path(root, "initial")
-    initial = ensure_initial_density(obj, initial_path, config_dict)
     spec = RunSpec(
         object=obj, mode="initial", run_dir=root / "initial", density_path=initial_path,
         seed=seed, workers=workers, max_trials=cfg.learn.max_trials,
         successes=successes if successes is not None else cfg.learn.successes,
         config=config_dict,
     )  # fmt: skip
+    _refuse_existing(spec, resume)  # before building anything
+    initial = ensure_initial_density(obj, initial_path, config_dict)
     summary = run(spec, resume=resume, progress=progress)
     grasps = [r["grasp_in_object"] for r in read_trials(spec.log_path) if r["outcome"] == "s"]
     if not grasps:
