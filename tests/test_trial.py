@@ -99,3 +99,31 @@ def test_a_wrong_estimate_drives_the_fingers_into_the_handle_ft_collision(tmp_pa
     # The collision was caught early: the pan barely moved.
     moved = np.linalg.norm(runner.scene.object_pose().position - true.position)
     assert moved < 0.005
+
+
+def test_a_real_trial_logs_reads_back_and_replays(tmp_path, config):
+    import re
+    import subprocess
+    import sys
+
+    from graspexp.log import RunLog, read_messages, read_trials
+    from graspexp.replay import replay
+
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    rec, tlog = run_one(runner)
+    log = tmp_path / "trials.mcap"
+    with RunLog(log, {"object": "pan", "mode": "initial", "seed": 0}) as run_log:
+        stored = run_log.write_trial(tlog, {**rec, "trial": 0, "seed": 1, "mode": "initial"})
+    (back,) = read_trials(log)
+    assert back == stored and back["outcome"] == "s"
+    assert back["grasp_in_object"]["position"] == pytest.approx([0.0, 0.15, 0.019], abs=0.005)
+    n_joints = sum(1 for _ in read_messages(log, ["/graspexp/joints"]))
+    assert n_joints == sum(1 for m in tlog.messages if m[0] == "/graspexp/joints") > 50
+    rrd = tmp_path / "trial.rrd"
+    replay(log, rrd)
+    rerun = str(Path(sys.executable).with_name("rerun"))
+    verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+    printed = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True)
+    paths = set(re.findall(r" - (/[^ ]+) - ", printed.stdout))
+    assert {"/world/robot/link6", "/world/object/true/mesh", "/world/grasp", "/ft/force/z"} <= paths
