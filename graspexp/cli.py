@@ -158,6 +158,59 @@ def scene_cmd(
         typer.echo(line)
 
 
+@app.command("perceive")
+def perceive_cmd(
+    obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config path."),
+    drops: int = typer.Option(20, "--drops", help="Random drops, one pose estimate each."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the drops."),
+    out: Path = typer.Option(None, "--out", help="Folder for overlay images and perceive.json."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
+) -> None:
+    """Drop OBJECT N times, estimate its pose from the stereo pair, print the error statistics."""
+    import json
+
+    from graspexp.vision.evaluate import perceive
+
+    summary, lines = perceive(obj, drops, seed, out)
+    if as_json:
+        typer.echo(json.dumps(summary))
+        return
+    for line in lines:
+        typer.echo(line)
+    typer.echo(" ".join(f"{k}={v}" for k, v in summary.items()))
+
+
+@density_app.command("initial")
+def density_initial_cmd(
+    obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config path."),
+    out: Path = typer.Option(..., "--out", help="The density file to write (.npz)."),
+    picture: Path = typer.Option(None, "--picture", help="Draw the particles (Figure 11) here."),
+    model_picture: Path = typer.Option(
+        None, "--model-picture", help="Draw the visual model (Figure 7) here."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the particles' free angles."),
+) -> None:
+    """The initial density h of OBJECT from the edges of its visual model (paper section 4.3)."""
+    import numpy as np
+
+    from graspexp.objects import load_object
+    from graspexp.scene import build_scene
+    from graspexp.vision.perception import Perception
+    from graspexp.vision.pictures import draw_density, draw_model
+
+    model = load_object(obj)
+    scene = build_scene(model)
+    with Perception(model, scene) as perception:
+        desc = perception.visual_model()
+        h = perception.initial_density(np.random.default_rng(seed))
+    scene.close()
+    typer.echo(f"wrote {h.save(out)} ({len(h)} particles from {len(desc)} descriptors)")
+    if picture is not None:
+        typer.echo(f"wrote {draw_density(h.positions, h.quaternions, picture, desc)}")
+    if model_picture is not None:
+        typer.echo(f"wrote {draw_model(desc, model_picture, model.name)}")
+
+
 def main() -> None:
     """Console entry point: typed errors become one line and exit status 2.
 

@@ -26,7 +26,7 @@ and the object's resting poses). Nothing here reads the simulator's state.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -48,14 +48,14 @@ class PoseParams:
     workspace: tuple[float, float, float, float] = (0.15, 0.75, -0.40, 0.40)
     floor_band: float = 0.003
     max_scene: int = 300
-    vote_scene: int = 100
-    vote_model: int = 250
+    vote_scene: int = 60
+    vote_model: int = 160
     vote_bin: float = 0.004
     vote_height: float = 0.008
     coarse_gates: tuple[float, ...] = (0.012, 0.008, 0.006)
     keep: int = 8
     fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)
-    joint_caps_px: tuple[float, ...] = (6.0, 4.0, 3.0, 2.5, 2.0, 2.0)
+    joint_caps_px: tuple[float, ...] = (6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 2.0)
     max_tangent_deg: float = 35.0
     min_row_angle_deg: float = 20.0
     inlier_distance: float = 0.004
@@ -66,10 +66,10 @@ class PoseParams:
     yaw_search_deg: float = 7.5
     yaw_search_step_deg: float = 1.5
     edge_tolerance_px: float = 2.0
-    min_scene: int = 15
-    min_inliers: int = 20
+    min_scene: int = 3
+    min_inliers: int = 8
     min_inlier_fraction: float = 0.4
-    min_coverage: float = 0.3
+    min_coverage: float = 0.15
     min_edge_fraction: float = 0.75
     max_rms: float = 0.003
 
@@ -81,7 +81,8 @@ class PoseEstimate:
     inliers: scene descriptors explained by the model; inlier_fraction: of the scene
     descriptors near the object; coverage: fraction of the expected model descriptors found in
     the scene; edge_fraction: of the visible model descriptors on a 2-D edge in both images
-    (1 without images); rms: inlier point-to-line RMS (m); reason: why it failed.
+    (1 without images); rms: inlier point-to-line RMS (m); reason: why it failed; timing:
+    seconds per stage where the caller measured them.
     """
 
     ok: bool
@@ -93,6 +94,11 @@ class PoseEstimate:
     rms: float
     score: float
     reason: str = ""
+    timing: dict = field(default_factory=dict)
+
+    def with_timing(self, **seconds: float) -> PoseEstimate:
+        """A copy with `timing` updated (seconds per stage: render, extract, pose)."""
+        return replace(self, timing={**self.timing, **seconds})
 
 
 def _rot_z(a: np.ndarray) -> np.ndarray:
@@ -160,34 +166,47 @@ class _Images:
 
     def set_region(self, world: np.ndarray, radius_px: float) -> None:
         """The object's image region: within radius_px of the projections of world points
-        (n, 3); its edge pixels (k, 2) per image are what a hypothesis must explain."""
+        (n, 3); its edge pixels are what a hypothesis must explain. Per image: the crop box
+        (u0, v0, u1, v1) and the edge pixels (k, 2) as integer (u, v) inside it."""
         self.region = []
         xr = self.rect(world)
         for cam in (0, 1):
             uv, _ = self.project(xr, cam)
             dt = self.dt[cam]
-            mask = np.zeros(dt.shape, np.uint8)
             h, w = dt.shape
-            ij = np.round(uv).astype(int)
-            ok = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+            pad = int(radius_px) + 2
+            u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int) - pad, 0)
+            u1 = int(min(np.ceil(uv[:, 0].max()) + pad, w))
+            v1 = int(min(np.ceil(uv[:, 1].max()) + pad, h))
+            if u1 - u0 < 2 or v1 - v0 < 2:
+                self.region.append(((0, 0, 1, 1), np.zeros((0, 2), int)))
+                continue
+            mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
+            ij = np.round(uv).astype(int) - [u0, v0]
+            ok = (ij[:, 0] >= 0) & (ij[:, 0] < u1 - u0) & (ij[:, 1] >= 0) & (ij[:, 1] < v1 - v0)
             mask[ij[ok, 1], ij[ok, 0]] = 1
             k = 2 * int(radius_px) + 1
             mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-            vs, us = np.nonzero((mask > 0) & (dt == 0))
-            self.region.append(np.stack([us, vs], 1).astype(float))
+            vs, us = np.nonzero((mask > 0) & (dt[v0:v1, u0:u1] == 0))
+            self.region.append(((u0, v0, u1, v1), np.stack([us, vs], 1)))
 
     def explained(self, world: np.ndarray, tol_px: float) -> float:
-        """Fraction of the region's edge pixels (both images) within tol_px of a projected
-        world point (n, 3)."""
+        """Fraction of the region's edge pixels (both images) within about tol_px of a
+        projected world point (n, 3) (points drawn into the crop, dilated by a disc)."""
         xr = self.rect(world)
         hit = tot = 0
-        for cam in (0, 1):
-            e = self.region[cam] if self.region else np.zeros((0, 2))
+        k = 2 * round(tol_px) + 1
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        for cam, ((u0, v0, u1, v1), e) in enumerate(self.region):
             if len(e) == 0 or len(world) == 0:
                 continue
             uv, _ = self.project(xr, cam)
-            d, _ = cKDTree(uv).query(e, distance_upper_bound=tol_px)
-            hit += int(np.isfinite(d).sum())
+            ij = np.round(uv).astype(int) - [u0, v0]
+            ok = (ij[:, 0] >= 0) & (ij[:, 0] < u1 - u0) & (ij[:, 1] >= 0) & (ij[:, 1] < v1 - v0)
+            mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
+            mask[ij[ok, 1], ij[ok, 0]] = 1
+            mask = cv2.dilate(mask, disc)
+            hit += int(mask[e[:, 1], e[:, 0]].sum())
             tot += len(e)
         return hit / tot if tot else 0.0
 
@@ -267,6 +286,12 @@ class PoseEstimator:
         n = np.linalg.norm(du, axis=1)
         sin_row = np.abs(du[:, 1]) / np.maximum(n, 1e-12)
         return (n > 1e-9) & (sin_row > np.sin(np.radians(self.params.min_row_angle_deg)))
+
+    def visible_descriptors(self, object_to_world: se3.Pose) -> Descriptors:
+        """The model descriptors (object frame) seen from the rig at that pose."""
+        rot = se3.quat_to_matrix(object_to_world.quaternion)
+        idx, _t = self._visible(self._view(rot, np.asarray(object_to_world.position, float)))
+        return self.model.select(idx)
 
     # -- scene -------------------------------------------------------------------------------
 
@@ -468,9 +493,11 @@ class PoseEstimator:
     def _refine(self, rot, tr, scene: Descriptors, images: _Images | None):
         p = self.params
         rot, tr = self._yaw_search(rot, tr, images)
-        steps = [(g, None) for g in p.fine_gates]
-        if images is not None:
-            steps += [(p.fine_gates[-1], cap) for cap in p.joint_caps_px]
+        if images is None:
+            steps = [(g, None) for g in p.fine_gates]
+        else:
+            gates = list(p.fine_gates) + [p.fine_gates[-1]] * len(p.joint_caps_px)
+            steps = list(zip(gates, p.joint_caps_px, strict=False))
         for gate, cap in steps:
             idx, _t = self._visible(self._view(rot, tr))
             c = self.model.positions[idx].mean(axis=0) @ rot.T + tr

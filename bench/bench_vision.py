@@ -1,0 +1,60 @@
+"""Perception cost per stereo view: rendering, descriptor extraction and pose estimation.
+
+Workload: each object (pan, knife, basket) dropped at random on the platform (seed 0) a few
+times; per view, the time to render the stereo pair (640 x 480, perception settings), to
+extract the 3-D edge descriptors with the 2-D edge masks, and to estimate the pose (visual
+models from the cache in assets/objects/visual/). Goal (issue 4): perception at most a few
+tens of milliseconds per trial. Pose errors are printed beside the timings as a sanity check.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+DROPS = 5
+
+
+def main() -> None:
+    from graspexp.objects import load_object
+    from graspexp.robot import Robot
+    from graspexp.scene import build_scene
+    from graspexp.vision.perception import Perception
+    from graspexp.vision.pose import pose_error
+
+    print(
+        f"{'object':8s} {'render ms':>10s} {'extract ms':>11s} {'pose ms':>9s} "
+        f"{'total ms':>9s} {'ok':>5s} {'med err mm/deg':>15s}"
+    )
+    for name in ("pan", "knife", "basket"):
+        obj = load_object(name)
+        scene = build_scene(obj)
+        robot = Robot(scene)
+        rng = np.random.default_rng(0)
+        with Perception(obj, scene) as perception:
+            perception.estimator  # noqa: B018 (load the model outside the timings)
+            perception.estimate()  # warm up the renderer and caches
+            times, errs, oks = [], [], 0
+            for _ in range(DROPS):
+                robot.drop_object_randomly(rng)
+                t0 = time.perf_counter()
+                est = perception.estimate(rng=rng)
+                total = time.perf_counter() - t0
+                t = est.timing
+                times.append((t["render"], t["extract"], t["pose"], total))
+                if est.ok:
+                    oks += 1
+                    errs.append(pose_error(est.pose, scene.object_pose(), obj.symmetries))
+        scene.close()
+        med = np.median(np.array(times), axis=0) * 1e3
+        e = np.median(np.array(errs), axis=0) if errs else (np.nan, np.nan)
+        print(
+            f"{name:8s} {med[0]:10.1f} {med[1]:11.1f} {med[2]:9.1f} {med[3]:9.1f} "
+            f"{oks:>2d}/{DROPS:<2d} {e[0] * 1e3:7.2f}/{np.degrees(e[1]):<6.2f}"
+        )
+    print("(medians over the drops; single process, no other load assumed)")
+
+
+if __name__ == "__main__":
+    main()

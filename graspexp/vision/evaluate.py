@@ -1,0 +1,121 @@
+"""`graspexp perceive`: drop the object many times, estimate its pose each time and measure the
+error against the simulator's ground truth (which the estimate never sees)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from graspexp.vision.pose import pose_error
+
+__all__ = ["perceive", "summarize"]
+
+
+def summarize(errors: list[tuple[bool, float, float]], drops: int) -> dict:
+    """Statistics of (ok, position error m, rotation error rad) over the successful estimates."""
+    ok = [(p, r) for good, p, r in errors if good]
+    pos = np.array([p for p, _ in ok]) * 1e3
+    rot = np.degrees(np.array([r for _, r in ok]))
+
+    def stat(a: np.ndarray, q: float):
+        return round(float(np.percentile(a, q)), 3) if len(a) else None
+
+    return {
+        "drops": drops,
+        "failures": drops - len(ok),
+        "failure_rate": round((drops - len(ok)) / drops, 4) if drops else None,
+        "median_position_error_mm": stat(pos, 50),
+        "median_rotation_error_deg": stat(rot, 50),
+        "p90_position_error_mm": stat(pos, 90),
+        "p90_rotation_error_deg": stat(rot, 90),
+        "max_position_error_mm": stat(pos, 100),
+        "max_rotation_error_deg": stat(rot, 100),
+        "wrong_5mm_3deg": int(np.sum((pos > 5.0) | (rot > 3.0))),
+    }
+
+
+def perceive(
+    name: str, drops: int = 20, seed: int = 0, out: str | Path | None = None
+) -> tuple[dict, list[str]]:
+    """Drop object `name` `drops` times (platform random drop), estimate its pose from one
+    stereo view each time; returns the summary and one line per drop. With `out`, writes
+    `drop_<i>_left.png`/`_right.png` (edges in yellow, the aligned visible model in green,
+    red when the estimate failed) and `perceive.json`."""
+    import cv2
+
+    from graspexp.errors import GraspexpError
+    from graspexp.objects import load_object
+    from graspexp.robot import Robot
+    from graspexp.scene import build_scene
+    from graspexp.vision.perception import Perception
+    from graspexp.vision.pictures import overlay
+
+    if drops < 1:
+        raise GraspexpError(f"--drops must be at least 1, got {drops}")
+    obj = load_object(name)
+    scene = build_scene(obj)
+    robot = Robot(scene)
+    rng = np.random.default_rng(seed)
+    outdir = Path(out) if out is not None else None
+    if outdir is not None:
+        outdir.mkdir(parents=True, exist_ok=True)
+    errors, lines, records = [], [], []
+    timings: dict[str, list[float]] = {"render": [], "extract": [], "pose": []}
+    with Perception(obj, scene) as perception:
+        for i in range(drops):
+            placed = robot.drop_object_randomly(rng)
+            view, timing = perception.look()
+            est = perception.estimate_view(view, rng).with_timing(**timing)
+            truth = scene.object_pose()  # ground truth: for the error only
+            for k in timings:
+                timings[k].append(est.timing[k])
+            if est.pose is not None:
+                ep, er = pose_error(est.pose, truth, obj.symmetries)
+            else:
+                ep, er = float("nan"), float("nan")
+            errors.append((est.ok, ep, er))
+            rec = {
+                "drop": i,
+                "placed": placed.ok,
+                "ok": est.ok,
+                "reason": est.reason,
+                "position_error_mm": round(ep * 1e3, 3),
+                "rotation_error_deg": round(float(np.degrees(er)), 3),
+                "score": round(est.score, 4),
+                "inliers": est.inliers,
+                "inlier_fraction": round(est.inlier_fraction, 3),
+                "coverage": round(est.coverage, 3),
+                "edge_fraction": round(est.edge_fraction, 3),
+                "rms_mm": round(est.rms * 1e3, 3),
+                "timing_ms": {k: round(v * 1e3, 2) for k, v in est.timing.items()},
+                "truth": truth.to_dict(),
+                "estimate": est.pose.to_dict() if est.pose is not None else None,
+            }
+            records.append(rec)
+            lines.append(
+                f"drop {i:3d}: {'ok  ' if est.ok else 'FAIL'} position {ep * 1e3:6.2f} mm, "
+                f"rotation {np.degrees(er):6.2f} deg, score {est.score:.3f}"
+                + (f" ({est.reason})" if est.reason else "")
+            )
+            if outdir is not None:
+                left_r, right_r = perception.calibration.rectify(view.left, view.right)
+                vis = perception.estimator.visible_descriptors(est.pose) if est.pose else None
+                colour = (0, 255, 0) if est.ok else (255, 0, 0)
+                for cam, (img, mask) in enumerate(
+                    ((left_r, view.edges.left), (right_r, view.edges.right))
+                ):
+                    pic = overlay(img, mask, perception.calibration, vis, est.pose, cam, colour)
+                    side = ("left", "right")[cam]
+                    cv2.imwrite(str(outdir / f"drop_{i:03d}_{side}.png"), pic[:, :, ::-1])
+    scene.close()
+    summary = {"object": obj.name, "seed": seed, **summarize(errors, drops)}
+    summary["median_timing_ms"] = {
+        k: round(float(np.median(v)) * 1e3, 2) for k, v in timings.items()
+    }
+    if outdir is not None:
+        (outdir / "perceive.json").write_text(
+            json.dumps({"summary": summary, "drops": records}, indent=1)
+        )
+    return summary, lines

@@ -1,0 +1,160 @@
+"""One-call perception for the experiment: render the stereo pair, extract the 3-D edge
+descriptors, estimate the object's pose; and the object's initial grasp density.
+
+    from graspexp.vision import Perception
+    perception = Perception(obj, scene)          # loads (or acquires and caches) the models
+    est = perception.estimate(scene.data)        # PoseEstimate: ok, pose, score, reason, timing
+    h = perception.initial_density(rng)          # GraspDensity of edge grasps (object frame)
+
+Perception reads only the rendered images and the rig's calibration of `scene`; the visual
+models are prior knowledge acquired once per object (and cached in assets/objects/visual/).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from graspexp.vision.camera import StereoCamera
+from graspexp.vision.edges import Descriptors, EdgeParams, StereoEdges, extract_descriptors
+from graspexp.vision.initial import initial_density
+from graspexp.vision.model import (
+    MODEL_DIR,
+    ModelParams,
+    ViewModel,
+    ViewModelParams,
+    view_model,
+    visual_model,
+)
+from graspexp.vision.pose import PoseEstimate, PoseEstimator, PoseParams
+
+__all__ = ["Perception", "View", "initial_density_for"]
+
+
+class View:
+    """What one stereo view gave: the images, the descriptors (world) and the 2-D edges."""
+
+    def __init__(self, left, right, descriptors: Descriptors, edges: StereoEdges) -> None:
+        self.left, self.right = left, right
+        self.descriptors, self.edges = descriptors, edges
+
+
+class Perception:
+    """Pose estimation of `obj` (objects.ObjectModel) in `scene` (scene.Scene, or anything with
+    `model` and `data` holding the stereo rig and the object's free joint).
+
+    cache_dir: where the visual models are cached (None: acquired every time).
+    """
+
+    def __init__(
+        self,
+        obj,
+        scene,
+        *,
+        width: int | None = None,
+        height: int | None = None,
+        edge_params: EdgeParams = EdgeParams(),
+        view_params: ViewModelParams = ViewModelParams(),
+        pose_params: PoseParams = PoseParams(),
+        cache_dir: str | Path | None = MODEL_DIR,
+    ) -> None:
+        self.obj = obj
+        self.model: mujoco.MjModel = scene.model
+        self.data: mujoco.MjData = scene.data
+        cams = getattr(getattr(scene, "platform", None), "cameras", None)
+        w = width or (cams.width if cams is not None else 640)
+        h = height or (cams.height if cams is not None else 480)
+        self.camera = StereoCamera(self.model, self.data, w, h)
+        self.edge_params = edge_params
+        self.view_params = view_params
+        self.pose_params = pose_params
+        self.cache_dir = cache_dir
+        self._estimator: PoseEstimator | None = None
+
+    @property
+    def estimator(self) -> PoseEstimator:
+        """The pose estimator; its view-aware model is loaded (or acquired) on first use."""
+        if self._estimator is None:
+            from graspexp.objects import stable_poses
+
+            vm: ViewModel = view_model(
+                self.obj,
+                self.model,
+                self.data,
+                stable_poses(self.obj),
+                self.view_params,
+                self.edge_params,
+                camera=self.camera,
+                cache_dir=self.cache_dir,
+            )
+            self._estimator = PoseEstimator(vm, self.camera.calibration, self.pose_params)
+        return self._estimator
+
+    @property
+    def calibration(self):
+        return self.camera.calibration
+
+    def look(self, data: mujoco.MjData | None = None) -> tuple[View, dict]:
+        """Render and extract one stereo view; returns it and the timings (s)."""
+        data = self.data if data is None else data
+        t0 = time.perf_counter()
+        left, right = self.camera.render(data)
+        t1 = time.perf_counter()
+        desc, edges = extract_descriptors(
+            self.calibration, left, right, self.edge_params, floor=0.0, return_edges=True
+        )
+        t2 = time.perf_counter()
+        return View(left, right, desc, edges), {"render": t1 - t0, "extract": t2 - t1}
+
+    def estimate_view(self, view: View, rng: np.random.Generator | None = None) -> PoseEstimate:
+        t0 = time.perf_counter()
+        est = self.estimator.estimate(view.descriptors, view.edges, rng)
+        return est.with_timing(pose=time.perf_counter() - t0)
+
+    def estimate(
+        self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None
+    ) -> PoseEstimate:
+        """object_to_world from one stereo view of the current state (`ok` False: failed)."""
+        view, timing = self.look(data)
+        return self.estimate_view(view, rng).with_timing(**timing)
+
+    def visual_model(self, params: ModelParams = ModelParams()) -> Descriptors:
+        """The object's accumulated visual model (object frame), for pictures and densities."""
+        return visual_model(
+            self.obj,
+            self.model,
+            self.data,
+            params,
+            self.edge_params,
+            camera=self.camera,
+            cache_dir=self.cache_dir,
+        )
+
+    def initial_density(self, rng: np.random.Generator, per_descriptor: int = 8, **bandwidths):
+        """The initial density h (GraspDensity, object frame) from the visual model's edges."""
+        return initial_density(self.visual_model(), rng, per_descriptor, **bandwidths)
+
+    def close(self) -> None:
+        self.camera.close()
+
+    def __enter__(self) -> Perception:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def initial_density_for(obj, rng: np.random.Generator, per_descriptor: int = 8, **bandwidths):
+    """The initial density of `obj` (GraspDensity, object frame), building the platform scene
+    to acquire (or to key the cache of) its visual model."""
+    from graspexp.scene import build_scene
+
+    scene = build_scene(obj)
+    try:
+        with Perception(obj, scene) as p:
+            return p.initial_density(rng, per_descriptor, **bandwidths)
+    finally:
+        scene.close()

@@ -1,0 +1,113 @@
+"""Vision: 6-D pose estimation of the three objects on the platform, failure without the object,
+errors up to symmetries, the view-aware model, the perceive summary."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from graspexp import se3
+from graspexp.vision.evaluate import summarize
+from graspexp.vision.pose import pose_error
+
+# graspexp sets MUJOCO_GL=egl on import: mujoco must come after it.
+mujoco = importlib.import_module("mujoco")
+
+# Median targets of issue 4.
+MAX_POSITION = 0.005
+MAX_ROTATION = np.radians(3.0)
+
+
+@pytest.fixture(scope="module", params=["pan", "knife", "basket"])
+def setup(request):
+    from graspexp.objects import load_object
+    from graspexp.robot import Robot
+    from graspexp.scene import build_scene
+    from graspexp.vision.perception import Perception
+
+    obj = load_object(request.param)
+    scene = build_scene(obj)
+    perception = Perception(obj, scene)  # cached visual models (assets/objects/visual/)
+    perception.estimator  # noqa: B018 (loads the view-aware model)
+    yield obj, scene, Robot(scene), perception
+    perception.close()
+    scene.close()
+
+
+def _rest(scene, robot, stable_pose, yaw, xy):
+    """The object settled from a resting pose turned by yaw (rad) at xy (m)."""
+    qz = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), yaw)
+    q = se3.quat_mul(qz, stable_pose.quaternion)
+    p = se3.quat_to_matrix(qz) @ np.asarray(stable_pose.position, float)
+    p[:2] += xy
+    p[2] += 0.002
+    scene.set_object_pose(se3.Pose(p, q))
+    robot.settle(1.5)
+    return scene.object_pose()
+
+
+def test_pose_estimation_recovers_resting_poses(setup):
+    obj, scene, robot, perception = setup
+    stable = perception.estimator.vm.stable
+    rng = np.random.default_rng(7)
+    cases = [(0, 0.4, (0.40, 0.08)), (0, 2.5, (0.52, -0.12)), (1, 4.0, (0.47, 0.02))]
+    errors = []
+    for k, yaw, xy in cases:
+        truth = _rest(scene, robot, stable[k][0], yaw, np.array(xy))
+        est = perception.estimate(rng=rng)
+        assert est.pose is not None and set(est.timing) == {"render", "extract", "pose"}
+        ep, er = pose_error(est.pose, truth, obj.symmetries)
+        assert est.ok, est.reason
+        errors.append((ep, er))
+    pos, rot = np.array(errors).T
+    assert np.median(pos) <= MAX_POSITION and np.median(rot) <= MAX_ROTATION, errors
+    assert np.all(pos < 2 * MAX_POSITION) and np.all(rot < 2 * MAX_ROTATION), errors
+
+
+def test_view_without_the_object_reports_failure(setup):
+    _obj, scene, _robot, perception = setup
+    scene.set_object_pose(se3.Pose(np.array([3.0, 3.0, -1.0]), np.array([1.0, 0, 0, 0])))
+    est = perception.estimate()
+    assert not est.ok and est.reason
+
+
+def test_visible_model_depends_on_the_side_seen(setup):
+    """A resting pose and its flip see different model edges (the view-aware model)."""
+    _obj, _scene, _robot, perception = setup
+    est = perception.estimator
+    up = se3.Pose(np.array([0.45, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+    down = se3.Pose(np.array([0.45, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0]))
+    a = {tuple(p) for p in est.visible_descriptors(up).positions}
+    b = {tuple(p) for p in est.visible_descriptors(down).positions}
+    assert len(a) > 20 and len(b) > 20
+    assert len(a & b) < 0.8 * min(len(a), len(b))
+
+
+def test_pose_error_is_invariant_to_the_symmetries():
+    from graspexp.objects import load_object
+
+    knife = load_object("knife")
+    rng = np.random.default_rng(3)
+    truth = se3.Pose(np.array([0.4, 0.1, 0.01]), se3.random_quaternions(1, rng)[0])
+    for q in knife.symmetries:
+        flipped = se3.Pose(truth.position, se3.quat_mul(truth.quaternion, q))
+        ep, er = pose_error(flipped, truth, knife.symmetries)
+        assert ep == 0.0 and er < 1e-6
+    turned = se3.Pose(
+        truth.position + np.array([0.003, 0, 0]),
+        se3.quat_mul(truth.quaternion, se3.axis_angle_to_quat(np.array([0, 0, 1.0]), 0.1)),
+    )
+    ep, er = pose_error(turned, truth, knife.symmetries)
+    assert abs(ep - 0.003) < 1e-12 and abs(er - 0.1) < 1e-6
+    assert pose_error(turned, truth)[1] == pytest.approx(0.1)
+
+
+def test_summary_counts_failures_and_percentiles():
+    errs = [(True, 0.001 * i, np.radians(i - 0.5)) for i in range(1, 11)] + [
+        (False, np.nan, np.nan)
+    ]
+    s = summarize(errs, 11)
+    assert s["drops"] == 11 and s["failures"] == 1
+    assert s["median_position_error_mm"] == pytest.approx(5.5)
+    assert s["p90_rotation_error_deg"] == pytest.approx(8.6)
+    assert s["wrong_5mm_3deg"] == 7
