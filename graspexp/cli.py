@@ -129,6 +129,43 @@ def table_cmd(
     typer.echo(experiment.table(runs or [Path("runs")], fmt), nl=False)
 
 
+@app.command("reproduce")
+def reproduce_cmd(
+    objects: str = typer.Option(
+        None, "--objects", help="Comma-separated objects (default: the config's pan,knife,basket)."
+    ),
+    out: Path = typer.Option(Path("runs/reproduce"), "--out", help="Output folder."),
+    workers: int = typer.Option(None, "--workers", help="Parallel simulated robots per run."),
+    seed: int = typer.Option(None, "--seed", help="Protocol seed (default: the config's)."),
+    quick: bool = typer.Option(False, "--quick", help="A few successes per row (smoke test)."),
+    resume: bool = typer.Option(False, "--resume", help="Skip finished runs, continue the rest."),
+    config: Path = typer.Option(
+        None, "--config", help="Protocol YAML (default configs/reproduce.yaml)."
+    ),
+    progress: bool = ProgressOpt,
+) -> None:
+    """The paper's whole experiment (Figure 15 quotas) for each object, then report.md."""
+    from graspexp.reproduce import reproduce
+
+    names = [o.strip() for o in objects.split(",") if o.strip()] if objects else None
+    path = reproduce(
+        out, objects=names, workers=workers, seed=seed, quick=quick, resume=resume,
+        config=config, progress=progress, command="graspexp " + " ".join(sys.argv[1:]),
+        log=typer.echo,
+    )  # fmt: skip
+    typer.echo(f"report: {path}")
+
+
+@app.command("report")
+def report_cmd(
+    folder: Path = typer.Argument(..., metavar="DIR", help="A `graspexp reproduce` folder."),
+) -> None:
+    """Regenerate report.md, the tables and the figures of DIR from its logs."""
+    from graspexp.reproduce import write_report
+
+    typer.echo(f"report: {write_report(folder)}")
+
+
 @app.command("replay")
 def replay_cmd(
     log: Path = typer.Argument(..., metavar="LOG.mcap", help="A run's trials.mcap."),

@@ -404,6 +404,11 @@ def _setup(obj: str, config: Path | None, overrides, seed, workers):
     return cfg, seed, workers, config_dict
 
 
+def _runner(name: str | None) -> dict:
+    """RunSpec's `runner` keyword when a factory is named (else RunSpec's default)."""
+    return {} if name is None else {"runner": name}
+
+
 def _finish(summary: dict, spec: RunSpec, **paths: Path) -> dict:
     summary["log_path"] = str(spec.log_path)
     summary["summary_path"] = str(spec.summary_path)
@@ -460,9 +465,12 @@ def learn(
     successes: int | None = None,
     overrides=(),
     progress: bool | None = None,
+    runner: str | None = None,
 ) -> dict:
     """Explore grasps drawn from the initial density until the quota of successes, then build
     the empirical density from the successes with importance weights 1 / (h(x) + C) (eq. 15).
+
+    runner: the TrialRunner factory 'module:function' (default: RunSpec's, the simulated robot).
     """
     from graspexp.density import GraspDensity
 
@@ -473,7 +481,7 @@ def learn(
         object=obj, mode="initial", run_dir=root / "initial", density_path=initial_path,
         seed=seed, workers=workers, max_trials=cfg.learn.max_trials,
         successes=successes if successes is not None else cfg.learn.successes,
-        config=config_dict,
+        config=config_dict, **_runner(runner),
     )  # fmt: skip
     _refuse_existing(spec, resume)  # before building anything
     initial = ensure_initial_density(obj, initial_path, config_dict)
@@ -508,6 +516,7 @@ def evaluate(
     trials: int | None = None,
     overrides=(),
     progress: bool | None = None,
+    runner: str | None = None,
 ) -> dict:
     """Grasp with the empirical density: random samples until `successes` successes, or
     (best_achievable) `trials` counted trials of the best reachable grasp (paper §5.2)."""
@@ -524,7 +533,7 @@ def evaluate(
             density_path=path, seed=seed, workers=workers,
             max_trials=max(cfg.evaluate.max_trials, 10 * (trials or cfg.best_achievable.trials)),
             trials=trials if trials is not None else cfg.best_achievable.trials,
-            config=config_dict,
+            config=config_dict, **_runner(runner),
         )  # fmt: skip
     else:
         if trials is not None:
@@ -533,7 +542,7 @@ def evaluate(
             object=obj, mode="empirical", run_dir=root / "empirical", density_path=path,
             seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
             successes=successes if successes is not None else cfg.evaluate.successes,
-            config=config_dict,
+            config=config_dict, **_runner(runner),
         )  # fmt: skip
     return _finish(run(spec, resume=resume, progress=progress), spec)
 
