@@ -117,7 +117,8 @@ ORIENTATIONS: tuple[tuple[str, tuple, tuple], ...] = (
 
 def height_projection(density: GraspDensity, quaternion, xs, ys) -> np.ndarray:
     """m(x, y) = int_{-inf}^{inf} d([x, y, z], theta) dz on the grid xs (nx,) by ys (ny,)
-    (metres, object frame) for the gripper orientation theta = `quaternion` (4,) -> (ny, nx).
+    (metres, object frame) for the gripper orientation theta = `quaternion` (4,) -> (ny, nx);
+    with quaternion None, the same of the orientation marginal d_lambda (any orientation).
 
     Each position kernel is the isotropic Gaussian N(p; mu_i, s^2 I); its integral over z is
     the 2-D Gaussian of (x, y), which equals sqrt(2 pi) s N3([x, y, 0]; [mu_x, mu_y, 0], s^2 I).
@@ -137,8 +138,10 @@ def height_projection(density: GraspDensity, quaternion, xs, ys) -> np.ndarray:
     )
     gx, gy = np.meshgrid(xs, ys)
     points = np.stack([gx, gy, np.zeros_like(gx)], axis=-1)
-    q = np.asarray(quaternion, float).reshape(4)
-    values = flat.evaluate(points, q)
+    if quaternion is None:
+        values = flat.evaluate_position_marginal(points)
+    else:
+        values = flat.evaluate(points, np.asarray(quaternion, float).reshape(4))
     return np.sqrt(2.0 * np.pi) * density.position_bandwidth * np.asarray(values)
 
 
@@ -188,14 +191,16 @@ def projections_figure(
 ) -> Path:
     """Figures 13/14: one row per density (e.g. initial, empirical), one column per gripper
     orientation; each panel the object's top view (grey silhouette, outline) under a green
-    opacity mask m(x, y) / max, the maximum taken over the row (so a row's panels compare)."""
+    opacity mask m(x, y) / max, the maximum taken over the row (so a row's panels compare); a
+    last column, "any orientation", shows the orientation marginal (normalized on its own)."""
     from matplotlib.figure import Figure
 
     xs, ys = projection_grid(mesh, resolution)
     sil = silhouette_mask(mesh, xs, ys)
     extent = (xs[0] - resolution / 2, xs[-1] + resolution / 2,
               ys[0] - resolution / 2, ys[-1] + resolution / 2)  # fmt: skip
-    ncols, nrows = len(orientations), len(densities)
+    columns = [*orientations, ("any orientation", None, None)]
+    ncols, nrows = len(columns), len(densities)
     aspect = (extent[3] - extent[2]) / (extent[1] - extent[0])
     panel = 2.2
     fig = Figure(figsize=(panel * ncols + 0.6, panel * aspect * nrows + 0.9))
@@ -206,8 +211,10 @@ def projections_figure(
         maps = [
             height_projection(dens, gripper_quaternion(a, c), xs, ys) for _, a, c in orientations
         ]
-        top = max(float(m.max()) for m in maps)
-        for c, ((label, _, _), m) in enumerate(zip(orientations, maps, strict=True)):
+        maps.append(height_projection(dens, None, xs, ys))
+        row_top = max(float(m.max()) for m in maps[:-1])
+        for c, ((label, _, _), m) in enumerate(zip(columns, maps, strict=True)):
+            top = float(m.max()) if c == len(orientations) else row_top
             ax = axes[r, c]
             ax.imshow(grey, origin="lower", extent=extent, interpolation="nearest")
             if sil.any():
@@ -217,6 +224,9 @@ def projections_figure(
             rgba[..., :3] = MASK_GREEN
             rgba[..., 3] = m / top if top > 0 else 0.0
             ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
+            if not m.max() > 0:
+                ax.text(0.5, 0.04, "no grasp near this orientation", transform=ax.transAxes,
+                        ha="center", fontsize=6, color="0.3")  # fmt: skip
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:

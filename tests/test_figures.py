@@ -37,6 +37,23 @@ def test_height_projection_is_the_integral_over_z():
     assert m.max() > 0
 
 
+def test_any_orientation_projection_integrates_the_position_marginal():
+    d = density(3)
+    xs, ys = np.linspace(-0.03, 0.03, 4), np.linspace(-0.02, 0.02, 3)
+    m = figures.height_projection(d, None, xs, ys)
+    zs = np.linspace(-0.1, 0.1, 2001)
+    for j, y in enumerate(ys):
+        for i, x in enumerate(xs):
+            pts = np.column_stack([np.full_like(zs, x), np.full_like(zs, y), zs])
+            ref = np.trapezoid(d.evaluate_position_marginal(pts), zs)
+            assert m[j, i] == pytest.approx(ref, rel=5e-3, abs=1e-3 * m.max())
+    # a probability density over the plane: it integrates to about 1 on a wide grid
+    g = np.linspace(-0.12, 0.12, 241)
+    assert np.trapezoid(np.trapezoid(figures.height_projection(d, None, g, g), g), g) == (
+        pytest.approx(1.0, rel=1e-2)
+    )
+
+
 def test_gripper_quaternion_points_the_axes():
     for _, approach, closing in figures.ORIENTATIONS:
         q = figures.gripper_quaternion(approach, closing)
