@@ -125,16 +125,24 @@ def _write_json(path: Path, data) -> None:
     tmp.replace(path)
 
 
+def _read_summary(run_dir: Path) -> dict | None:
+    path = run_dir / experiment.SUMMARY_NAME
+    try:
+        return json.loads(path.read_text()) if path.is_file() else None
+    except json.JSONDecodeError:
+        return None
+
+
+def _successes(run_dir: Path) -> int | None:
+    """Successes of a finished run (from its summary), None when it has not finished."""
+    summary = _read_summary(run_dir)
+    return None if summary is None else int(summary["s"])
+
+
 def _finished(run_dir: Path, key: str, quota: int) -> bool:
     """A run is finished when its summary (written when the run ends) has this quota."""
-    path = run_dir / experiment.SUMMARY_NAME
-    if not path.is_file():
-        return False
-    try:
-        summary = json.loads(path.read_text())
-    except json.JSONDecodeError:
-        return False
-    return (summary.get("quota") or {}).get(key) == quota
+    summary = _read_summary(run_dir)
+    return summary is not None and (summary.get("quota") or {}).get(key) == quota
 
 
 def reproduce(
@@ -233,16 +241,29 @@ def reproduce(
         for row in MODES:
             key, quota = q.of(row)
             t0 = time.perf_counter()
+            empirical = experiment.density_path(root, "empirical").is_file()
+            if row != "initial" and not empirical:  # the initial row had no success
+                step(obj, row, t0, skipped=True)
+                continue
             done = _finished(root / row, key, quota)
             if row == "initial":
-                done = done and experiment.density_path(root, "empirical").is_file()
+                done = done and (empirical or _successes(root / row) == 0)
             if done:
                 step(obj, row, t0, skipped=True)
                 continue
             say(f"{obj}: {row} ({quota} {key})")
             s = row_seed(seed, obj, row)
             if row == "initial":
-                summary = experiment.learn(obj, out=root, seed=s, successes=quota, **common)
+                try:
+                    summary = experiment.learn(obj, out=root, seed=s, successes=quota, **common)
+                except GraspexpError:
+                    if _successes(root / row) != 0:
+                        raise
+                    summary = _read_summary(root / row)
+                    say(_summary_line(summary))
+                    say(f"{obj}: no success, so no empirical density: its other rows are not run")
+                    step(obj, row, t0)
+                    continue
             elif row == "empirical":
                 summary = experiment.evaluate(obj, out=root, seed=s, successes=quota, **common)
             else:
@@ -346,6 +367,23 @@ def _complete(counts: Mapping[str, Mapping[str, Counts]], rows: Sequence[str]) -
     return [o for o, by in counts.items() if all(r in by and by[r].counted for r in rows)]
 
 
+def _missing(counts: Mapping[str, Mapping[str, Counts]], rows: Sequence[str]) -> list[str]:
+    """Why the objects that lack one of `rows` (or its counted trials) cannot be compared."""
+    out = []
+    for o, by in counts.items():
+        lack = [r for r in rows if r not in by or not by[r].counted]
+        if lack:
+            out.append(f"{o}: no counted trial in the {' and '.join(lack)} row(s)")
+    return out
+
+
+def _tally(counts, rows, fails: list[str], n: int) -> int:
+    """Objects without the rows fail the claim; with no comparable object it is unmeasured."""
+    missing = _missing(counts, rows)
+    fails += missing
+    return n + len(missing) if n else 0
+
+
 def _count_verdict(n_ok: int, n: int, any_partial: bool = False) -> str:
     if n == 0:
         return UNMEASURED
@@ -380,7 +418,8 @@ def _claim_a(counts) -> tuple[str, str, list[str], int, int]:
             ok += 1
         else:
             fails.append(f"{o}: empirical r_rp is {_f(r, 2)}× the initial's (< {WELL_ABOVE}×)")
-    return ", ".join(parts) or "–", "", fails, ok, len(objs)
+    n = _tally(counts, ("initial", "empirical"), fails, len(objs))
+    return ", ".join(parts) or "–", "", fails, ok, n
 
 
 def _claim_b(counts):
@@ -396,7 +435,8 @@ def _claim_b(counts):
             partial = partial or rp or rr
             worse = [n for n, good in (("r_rp", rp), ("r_r", rr)) if not good]
             fails.append(f"{o}: best-achievable {' and '.join(worse)} not above the empirical's")
-    return "; ".join(parts) or "–", partial, fails, ok, len(objs)
+    n = _tally(counts, ("empirical", "best_achievable"), fails, len(objs))
+    return "; ".join(parts) or "–", partial, fails, ok, n
 
 
 def _claim_c(counts):
@@ -410,7 +450,8 @@ def _claim_c(counts):
             ok += 1
         else:
             fails.append(f"{o}: r_r grew ×{_f(g_r, 2)}, not less than r_rp (×{_f(g_rp, 2)})")
-    return "; ".join(parts) or "–", "", fails, ok, len(objs)
+    n = _tally(counts, ("initial", "empirical"), fails, len(objs))
+    return "; ".join(parts) or "–", "", fails, ok, n
 
 
 def _claim_d(counts):
@@ -428,7 +469,8 @@ def _claim_d(counts):
         else:
             fails.append(f"{o}: no success in a row, so no rejections per success")
     mean = float(np.mean(factors)) if factors else None
-    return "; ".join(parts) or "–", mean, fails, len(factors), len(objs)
+    n = _tally(counts, ("initial", "empirical"), fails, len(objs))
+    return "; ".join(parts) or "–", mean, fails, len(factors), n
 
 
 def _mean_rr(counts, row: str) -> float | None:
@@ -440,7 +482,8 @@ def claims(counts: Mapping[str, Mapping[str, Counts]]) -> list[Claim]:
     """The claims of §5.3 for counts {object: {row: Counts}}, with the paper's own statistic
     computed the same way from report.PAPER_COUNTS (for the same objects).
 
-    Rules (an object counts when both rows compared have counted trials):
+    Rules (an object lacking a compared row, or its counted trials, fails the claim; with no
+    object to compare the claim is not measured):
     (a) r_rp(empirical) / r_rp(initial) >= WELL_ABOVE for every object;
     (b) best-achievable r_rp and r_r both above the empirical's for every object;
     (c) r_r(empirical)/r_r(initial) < r_rp(empirical)/r_rp(initial) for every object;
@@ -503,9 +546,10 @@ def claims(counts: Mapping[str, Mapping[str, Counts]]) -> list[Claim]:
         f"{text_d}; mean ÷{_f(mean, 1)}", verdict, tuple(fails),
     ))  # fmt: skip
 
-    ours = [_mean_rr(counts, r) for r in MODES]
-    theirs = [_mean_rr(paper, r) for r in MODES]
-    fails = []
+    whole = {o: counts[o] for o in _complete(counts, MODES)}
+    ours = [_mean_rr(whole, r) for r in MODES]
+    theirs = [_mean_rr({o: paper[o] for o in whole if o in paper} or paper, r) for r in MODES]
+    fails = _missing(counts, MODES)
     if any(v is None for v in ours):
         verdict = UNMEASURED
     else:
@@ -516,7 +560,13 @@ def claims(counts: Mapping[str, Mapping[str, Counts]]) -> list[Claim]:
         for r, a, b in zip(MODES, ours, theirs, strict=True):
             if abs(a - b) > RATE_TOLERANCE:
                 fails.append(f"{r}: mean r_r {_f(a)} is {abs(a - b):.3f} from the paper's {_f(b)}")
-        verdict = REPRODUCED if trend and close else PARTLY if trend or close else NOT_REPRODUCED
+        verdict = (
+            REPRODUCED
+            if trend and close and not fails
+            else PARTLY
+            if trend or close
+            else NOT_REPRODUCED
+        )
 
     def means(v):
         return " → ".join(_f(x) for x in v[:2]) + f", best-achievable {_f(v[2])}"
@@ -703,6 +753,7 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
         L.append(f"- ({c.key}) {c.verdict}: " + "; ".join(c.failures) + ".")
     if disagreements:
         L.append("")
+    L += _missing_rows(runs)
     L.append("Reasons of the errors and the ignored trials, per row (E_r: executed and "
              "failed; E_p: rejected by the planner):")  # fmt: skip
     L.append("")
@@ -734,6 +785,28 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
 
     L += _cost_section(runs, manifest)
     return "\n".join(L) + "\n"
+
+
+def _missing_rows(runs) -> list[str]:
+    """Lines on the rows that were not run, and why (from the initial row's log)."""
+    L = []
+    for obj, by in runs.items():
+        lack = [r for r in MODES if r not in by]
+        if not lack:
+            continue
+        init = by.get("initial")
+        if init is not None and init.counts.s == 0:
+            c = init.counts
+            L.append(
+                f"- {obj}: the initial density gave no success in {len(init.records)} trials "
+                f"(e_r {c.e_r}, e_p {c.e_p}, ignored {c.ignored}), so no empirical density was "
+                f"learned and the {', '.join(lack)} row(s) were not run."
+            )
+        else:
+            L.append(f"- {obj}: the {', '.join(lack)} row(s) were not run.")
+    if L:
+        L.append("")
+    return L
 
 
 def _symmetries(obj: str, models: dict) -> tuple[np.ndarray, ...]:

@@ -27,6 +27,7 @@ FAKE_P = {
     "empirical": (0.45, 0.3, 0.15, 0.1),
     "best_achievable": (0.6, 0.25, 0.05, 0.1),
 }
+NEVER = (0.0, 0.3, 0.5, 0.2)  # the stand-in knife: no success ever
 REASONS = {"s": "success", "e_r": "void", "e_p": "planner_collision_object", "ignored": "no_ik"}
 
 
@@ -36,12 +37,14 @@ class FakeGraspRunner:
 
     def __init__(self, spec, worker):
         self.mode = spec.mode
+        self.object = spec.object
         self.density = GraspDensity.load(spec.density_path)
 
     def run(self, tlog, seed):
         rng = np.random.default_rng(seed)
         p, q = self.density.sample(1, rng)
-        outcome = OUTCOMES[rng.choice(4, p=FAKE_P[self.mode])]
+        probs = NEVER if self.object == "knife" else FAKE_P[self.mode]
+        outcome = OUTCOMES[rng.choice(4, p=probs)]
         true = Pose(np.array([0.45, 0.0, 0.01]), axis_angle_to_quat(np.array([0, 0, 1.0]), 0.3))
         tilt = axis_angle_to_quat(np.array([1.0, 0, 0]), 0.02)
         est = Pose(true.position + np.array([0.004, 0.0, 0.0]), quat_mul(true.quaternion, tilt))
@@ -269,6 +272,36 @@ def test_resume_skips_finished_runs_and_a_second_run_needs_resume(fake_out, tmp_
     assert all(s["skipped"] for s in manifest["sessions"][1]["steps"])
 
 
+def test_an_object_without_success_stops_after_its_initial_row(tmp_path):
+    out = tmp_path / "out"
+    for o in ("pan", "knife"):
+        _initial(experiment.density_path(out / o, "initial"))
+    cfg = _quick_config(tmp_path, ("pan", "knife"))
+    reproduce.reproduce(out, config=cfg, quick=True, progress=False,
+                        runner="test_reproduce:make_fake")  # fmt: skip
+    assert not (out / "knife" / "empirical").exists()
+    assert not experiment.density_path(out / "knife", "empirical").exists()
+    knife = read_trials(out / "knife" / "initial" / "trials.mcap")
+    assert len(knife) == 200 and not any(r["outcome"] == "s" for r in knife)
+    text = (out / "report.md").read_text()
+    assert f"knife: the initial density gave no success in {len(knife)} trials" in text
+    assert "knife: no counted trial in the empirical row(s)" in text
+    rows = json.loads((out / "table.json").read_text())
+    assert [(r["object"], r["row"]) for r in rows] == [
+        *(("pan", m) for m in MODES),
+        ("knife", "initial"),
+    ]
+    cl = {c.key: c for c in reproduce.claims(
+        {o: {r: Counts.of(read_trials(out / o / r / "trials.mcap")) for r in MODES
+             if (out / o / r).exists()} for o in ("pan", "knife")})}  # fmt: skip
+    assert all(c.verdict != reproduce.REPRODUCED for c in cl.values())
+    # resuming skips everything, the knife's missing rows included
+    reproduce.reproduce(out, config=cfg, quick=True, resume=True, progress=False,
+                        runner="test_reproduce:make_fake")  # fmt: skip
+    steps = json.loads((out / "reproduce.json").read_text())["sessions"][-1]["steps"]
+    assert all(s["skipped"] for s in steps)
+
+
 def test_report_of_an_empty_folder_is_an_error(tmp_path):
     with pytest.raises(GraspexpError, match="no run logs"):
         reproduce.write_report(tmp_path)
@@ -279,20 +312,20 @@ def test_report_of_an_empty_folder_is_an_error(tmp_path):
 
 @pytest.mark.slow
 def test_quick_reproduce_end_to_end_on_the_simulated_robot(tmp_path):
-    """`graspexp reproduce --quick` for the knife on the simulated robot (cameras, planner,
+    """`graspexp reproduce --quick` for the pan on the simulated robot (cameras, planner,
     physics), then the outputs against the logs and a byte-identical `graspexp report`."""
     out = tmp_path / "quick"
     exe = [sys.executable, "-m", "graspexp.cli"]
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    subprocess.run([*exe, "reproduce", "--quick", "--objects", "knife", "--out", str(out),
-                    "--workers", "1", "--no-progress"], check=True, env=env, cwd=REPO)  # fmt: skip
+    subprocess.run([*exe, "reproduce", "--quick", "--objects", "pan", "--out", str(out),
+                    "--workers", "2", "--no-progress"], check=True, env=env, cwd=REPO)  # fmt: skip
     rows = json.loads((out / "table.json").read_text())
-    assert [(r["object"], r["row"]) for r in rows] == [("knife", m) for m in MODES]
+    assert (rows[0]["object"], rows[0]["row"]) == ("pan", "initial")
     for r in rows:
-        c = Counts.of(read_trials(out / "knife" / r["row"] / "trials.mcap"))
+        c = Counts.of(read_trials(out / "pan" / r["row"] / "trials.mcap"))
         assert (r["s"], r["e_r"], r["e_p"]) == (c.s, c.e_r, c.e_p)
     before = (out / "report.md").read_bytes()
     subprocess.run([*exe, "report", str(out)], check=True, env=env, cwd=REPO)
     assert (out / "report.md").read_bytes() == before
-    for name in ("figure16.png", "projections_knife.png", "table.md", "table.csv"):
+    for name in ("figure16.png", "projections_pan.png", "table.md", "table.csv"):
         assert (out / name).is_file()
