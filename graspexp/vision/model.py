@@ -43,7 +43,7 @@ __all__ = [
 ]
 
 MODEL_DIR = ASSETS_DIR / "objects" / "visual"
-MODEL_VERSION = 2
+MODEL_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,17 @@ def acquisition_orientations(n: int, rng: np.random.Generator) -> np.ndarray:
         q2 = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), rng.uniform(0, 2 * np.pi))
         qs.append(se3.quat_mul(q2, q1))
     return np.array(qs[:n])
+
+
+def _object_radius(model: mujoco.MjModel) -> float:
+    """Radius (m) of a sphere about the object's frame origin that holds all its geoms."""
+    g = _object_geoms(model)
+    return float(np.max(np.linalg.norm(model.geom_pos[g], axis=1) + model.geom_rbound[g]))
+
+
+def _on_object(desc: Descriptors, model: mujoco.MjModel, margin: float = 0.005) -> Descriptors:
+    """The descriptors (object frame) within the object's bounding sphere (stray matches out)."""
+    return desc.select(np.linalg.norm(desc.positions, axis=1) <= _object_radius(model) + margin)
 
 
 def _object_geoms(model: mujoco.MjModel) -> np.ndarray:
@@ -142,7 +153,7 @@ def acquire_model(
         allv.colours,
         EdgeParams(voxel=params.voxel, min_points=max(params.min_views, 1), min_linearity=0.7),
     )
-    return pooled
+    return _on_object(pooled, model)
 
 
 def model_key(obj, calibration, params: ModelParams, edge_params: EdgeParams) -> str:
@@ -377,6 +388,7 @@ def acquire_view_model(
                 allv.colours,
                 EdgeParams(voxel=params.voxel, min_points=params.min_views, min_linearity=0.7),
             )
+            pooled = _on_object(pooled, model)
             visible = np.zeros((len(pooled), len(views)), bool)
             dirs = np.zeros((len(views), 3))
             for j, (_k, pose) in enumerate(views):

@@ -48,12 +48,18 @@ class PoseParams:
     workspace: tuple[float, float, float, float] = (0.15, 0.75, -0.40, 0.40)
     floor_band: float = 0.003
     max_scene: int = 300
-    vote_scene: int = 60
-    vote_model: int = 160
-    vote_bin: float = 0.004
+    vote_scene: int = 40
+    vote_model: int = 150
+    vote_bin: float = 0.006
     vote_height: float = 0.008
     coarse_gates: tuple[float, ...] = (0.012, 0.008, 0.006)
-    keep: int = 8
+    keep: int = 6
+    nms_distance: float = 0.01
+    nms_angle_deg: float = 15.0
+    coarse_icp: bool = False
+    coarse_yaw_offsets_deg: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
+    batched: bool = True
+    coarse_points: int = 100
     fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)
     joint_caps_px: tuple[float, ...] = (6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 2.0)
     max_tangent_deg: float = 35.0
@@ -255,7 +261,8 @@ class PoseEstimator:
         self.params = params
         self.rig = 0.5 * (stereo.left.centre + stereo.right.centre)
         self.radius = float(np.max(np.linalg.norm(self.model.positions, axis=1)))
-        self._trees: dict[int, tuple[np.ndarray, cKDTree]] = {}
+        self._trees: dict[tuple[int, bool], tuple[np.ndarray, cKDTree]] = {}
+        self._sparse = False  # during the coarse stage: at most `coarse_points` per view
         self._cos_gate = np.cos(np.radians(params.max_tangent_deg))
 
     # -- the model seen from a pose ----------------------------------------------------------
@@ -265,14 +272,19 @@ class PoseEstimator:
         return int(self.vm.nearest_view(d / np.linalg.norm(d))[0])
 
     def _visible(self, view: int) -> tuple[np.ndarray, cKDTree]:
-        """Indices of the model descriptors seen in acquisition view `view` and their tree."""
-        hit = self._trees.get(view)
+        """Indices of the model descriptors seen in acquisition view `view` and their tree
+        (an even subset of at most `coarse_points` of them during the coarse stage)."""
+        key = (view, self._sparse)
+        hit = self._trees.get(key)
         if hit is None:
             idx = np.flatnonzero(self.vm.visible[:, view])
             if len(idx) < 3:
                 idx = np.arange(len(self.model))
+            n = self.params.coarse_points
+            if self._sparse and len(idx) > n:
+                idx = idx[np.linspace(0, len(idx) - 1, n).astype(int)]
             hit = (idx, cKDTree(self.model.positions[idx]))
-            self._trees[view] = hit
+            self._trees[key] = hit
         return hit
 
     def _expected(self, idx: np.ndarray, rot: np.ndarray, tr: np.ndarray) -> np.ndarray:
@@ -363,17 +375,149 @@ class PoseEstimator:
         sub = scene
         if len(scene) > p.vote_scene:
             sub = scene.select(np.linspace(0, len(scene) - 1, p.vote_scene).astype(int))
+        self._sparse = True
+        try:
+            if p.batched:
+                scores, rots, trs = self._hypotheses_batched(sub, images, yaws, scene_tree)
+                hyps = list(zip(scores, rots, trs, strict=True))
+            else:
+                hyps = self._hypotheses(scene, sub, images, yaws, scene_tree)
+        finally:
+            self._sparse = False
+        hyps.sort(key=lambda h: -h[0])
+        kept: list[tuple[np.ndarray, np.ndarray]] = []
+        for _s, r, t in hyps:  # the best of each mode: skip near-duplicates of a kept one
+            if any(
+                np.linalg.norm(t - t2) < p.nms_distance
+                and np.arccos(np.clip((np.trace(r.T @ r2) - 1) / 2, -1, 1))
+                < np.radians(p.nms_angle_deg)
+                for r2, t2 in kept
+            ):
+                continue
+            kept.append((r, t))
+            if len(kept) == p.keep:
+                break
+        return kept
+
+    def _padded(self, view: int) -> tuple[np.ndarray, np.ndarray]:
+        """The coarse subset of view `view` as `coarse_points` indices and 0/1 weights."""
+        idx, _t = self._visible(view)
+        n = self.params.coarse_points
+        out = np.zeros(n, int)
+        w = np.zeros(n)
+        k = min(len(idx), n)
+        out[:k], w[:k] = idx[:k], 1.0
+        return out, w
+
+    def _hypotheses_batched(self, sub: Descriptors, images, yaws, scene_tree):
+        """All resting poses x yaws at once: translation vote, then the score
+        fs x fm x (2-D soft edge agreement), with fs measured on the vote's scene subset.
+        Returns scores (H,), rotations (H, 3, 3) and translations (H, 3)."""
+        p = self.params
+        rots, zs = [], []
+        for sp, _prob in self.vm.stable:
+            rots.append(_rot_z(yaws) @ se3.quat_to_matrix(sp.quaternion))
+            zs.append(np.full(len(yaws), sp.position[2]))
+        rot = np.concatenate(rots)
+        z = np.concatenate(zs)
+        h = len(rot)
+        s = sub.positions
+        c0 = np.c_[np.broadcast_to(s[:, :2].mean(0), (h, 2)), z]
+        d = np.einsum("hji,hj->hi", rot, self.rig - c0)
+        views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
+        pad = [self._padded(int(v)) for v in views]
+        idx = np.stack([a for a, _ in pad])
+        w = np.stack([b for _, b in pad])  # (H, N)
+        m = np.einsum("hij,hnj->hni", rot, self.model.positions[idx])  # (H, N, 3)
+        mt = np.einsum("hij,hnj->hni", rot, self.model.tangents[idx])
+        # Translation votes: scene descriptor - model descriptor, same height and tangent.
+        dxy = s[None, :, None, :2] - m[:, None, :, :2]  # (H, S, N, 2)
+        dz = np.abs(s[None, :, None, 2] - (m[:, None, :, 2] + z[:, None, None]))
+        cos = np.abs(np.einsum("sk,hnk->hsn", sub.tangents, mt))
+        ok = (dz < p.vote_height) & (cos > self._cos_gate) & (w[:, None, :] > 0)
+        lo = s[:, :2].min(0) - self.radius - 0.02
+        nb = np.ceil((s[:, :2].max(0) + self.radius + 0.02 - lo) / p.vote_bin).astype(int)
+        ij = np.floor((dxy - lo) / p.vote_bin).astype(int)
+        inside = ok & np.all((ij >= 0) & (ij < nb), axis=-1)
+        hh = np.broadcast_to(np.arange(h)[:, None, None], inside.shape)[inside]
+        flat = (hh * nb[0] + ij[inside][:, 0]) * nb[1] + ij[inside][:, 1]
+        hist = np.bincount(flat, minlength=h * nb[0] * nb[1]).reshape(h, -1)
+        peak = np.argmax(hist, axis=1)
+        pij = np.stack(np.unravel_index(peak, (nb[0], nb[1])), 1)
+        centre = lo + (pij + 0.5) * p.vote_bin  # (H, 2)
+        near = inside & (np.linalg.norm(dxy - centre[:, None, None], axis=-1) < p.vote_bin)
+        cnt = near.sum(axis=(1, 2))
+        mean = np.einsum("hsn,hsnk->hk", near, dxy) / np.maximum(cnt, 1)[:, None]
+        xy = np.where(cnt[:, None] > 0, mean, centre)
+        # Translation ICP (x, y) and fs against the dense visible model of each hypothesis.
+        self._sparse = False
+        fs = np.zeros(h)
+        tr = np.c_[xy, z]
+        for k in range(h):
+            for g in (*p.coarse_gates, p.inlier_distance * 1.25):
+                sel, mi, _d = self._match(rot[k], tr[k], sub, g)
+                if g == p.inlier_distance * 1.25:
+                    fs[k] = sel.mean()
+                elif sel.sum() >= 3:
+                    m_w = self.model.positions[mi[sel]] @ rot[k].T + tr[k]
+                    tr[k, :2] += (s[sel, :2] - m_w[:, :2]).mean(axis=0)
+        self._sparse = True
+        gate = p.inlier_distance * 1.25
+        mw = m + tr[:, None]
+        if images is not None and p.coarse_yaw_offsets_deg:
+            # Fine yaw by the 2-D edges: turn each hypothesis about its model centroid.
+            c = np.einsum("hn,hnk->hk", w, mw) / np.maximum(w.sum(1), 1)[:, None]
+            offs = np.radians(np.asarray(p.coarse_yaw_offsets_deg, float))
+            rz = _rot_z(offs)  # (O, 3, 3)
+            moved = np.einsum("oij,hnj->ohni", rz, mw - c[:, None]) + c[None, :, None]
+            dd = images.distances(moved.reshape(-1, 3)).reshape(len(offs), h, -1, 2)
+            g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2).mean(axis=3)
+            best = np.argmax((g * w[None]).sum(2), axis=0)  # (H,)
+            rzb = rz[best]
+            rot = rzb @ rot
+            tr = np.einsum("hij,hj->hi", rzb, tr - c) + c
+            mw = moved[best, np.arange(h)]
+            mt = np.einsum("hij,hnj->hni", rzb, mt)
+        # fm: expected model descriptors (not along the rows) with a scene descriptor near.
+        exp = self._expected_batch(mw, mt) & (w > 0)
+        dist, _ = scene_tree.query(mw.reshape(-1, 3), distance_upper_bound=gate)
+        found = np.isfinite(dist).reshape(h, -1) & exp
+        fm = found.sum(1) / np.maximum(exp.sum(1), 1)
+        score = fs * fm
+        if images is not None:
+            dd = images.distances(mw.reshape(-1, 3)).reshape(h, -1, 2)
+            g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2).mean(axis=2)
+            score = score * (g * w).sum(1) / np.maximum(w.sum(1), 1)
+            for k in range(h):
+                score[k] *= images.explained(mw[k, w[k] > 0], p.coarse_sigma_px)
+        return score, rot, tr
+
+    def _expected_batch(self, mw: np.ndarray, mt: np.ndarray) -> np.ndarray:
+        """(H, N) bool: world points mw (H, N, 3) with tangents mt whose image direction is at
+        least `min_row_angle_deg` from the epipolar rows."""
+        rrot, centre = self.stereo.rect_to_world
+        q = (mw - centre) @ rrot
+        t = mt @ rrot
+        zz = np.maximum(q[..., 2:3], 1e-6)
+        du = t[..., :2] / zz - q[..., :2] * t[..., 2:3] / zz**2
+        n = np.linalg.norm(du, axis=-1)
+        sin_row = np.abs(du[..., 1]) / np.maximum(n, 1e-12)
+        return (n > 1e-9) & (sin_row > np.sin(np.radians(self.params.min_row_angle_deg)))
+
+    def _hypotheses(self, scene, sub, images, yaws, scene_tree) -> list:
+        """(score, rot, tr) of every resting pose x yaw, placed by the translation vote."""
+        p = self.params
         hyps = []
         for sp, _prob in self.vm.stable:
             r0 = se3.quat_to_matrix(sp.quaternion)
             for rz in _rot_z(yaws):
                 rot = rz @ r0
                 tr = self._vote_translation(rot, sp.position[2], sub)
-                rot, tr = self._planar_icp(rot, tr, scene)
+                if p.coarse_icp:
+                    rot, tr = self._planar_icp(rot, tr, scene)
                 _inl, fs, fm = self._score3d(rot, tr, scene, scene_tree)
                 hyps.append((fs * fm * self._soft_edges(rot, tr, images), rot, tr))
-        hyps.sort(key=lambda h: -h[0])
-        return [(r, t) for _s, r, t in hyps[: p.keep]]
+        return hyps
 
     def _vote_translation(self, rot: np.ndarray, z: float, scene: Descriptors) -> np.ndarray:
         """Translation (3,) with height z that makes most scene descriptors coincide with a
@@ -548,12 +692,13 @@ class PoseEstimator:
         for rot, tr in self._coarse(near, images):
             rot, tr = self._refine(rot, tr, near, images)
             inl, fs, fm = self._score3d(rot, tr, near, near_tree)
-            fe = 1.0
+            fe = fx = 1.0
             if images is not None:
                 idx, _t = self._visible(self._view(rot, tr))
                 dist = images.distances(self.model.positions[idx] @ rot.T + tr)
                 fe = float(np.mean(np.all(dist <= p.edge_tolerance_px, axis=1)))
-            score = fs * fm * fe
+                fx = images.explained(self.model.positions[idx] @ rot.T + tr, p.edge_tolerance_px)
+            score = fs * fm * fe * fx
             if best is None or score > best[0]:
                 best = (score, rot, tr, inl, fs, fm, fe)
         score, rot, tr, inl, fs, fm, fe = best
