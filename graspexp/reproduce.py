@@ -844,10 +844,39 @@ def _pose_section(runs, models) -> list[str]:
     return L
 
 
+def _overall(runs, models) -> list[str]:
+    """Across every row: pose errors against the paper's, the leading causes of failure."""
+    records = [r for by in runs.values() for rd in by.values() for r in rd.records]
+    err = np.concatenate(
+        [pose_errors(rd.records, _symmetries(o, models)) for o, by in runs.items()
+         for rd in by.values()] or [np.zeros((0, 2))]
+    )  # fmt: skip
+    L = []
+    if len(err):
+        mm = 1000 * float(np.median(err[:, 0]))
+        deg = float(np.degrees(np.median(err[:, 1])))
+        low = PAPER_POSE_ERROR_MM[0]
+        verdict = (
+            f"smaller than the paper's {low:g}–{PAPER_POSE_ERROR_MM[1]:g} mm, so pose "
+            "errors do not explain the disagreements"
+            if mm < low
+            else f"of the order of the paper's {low:g}–{PAPER_POSE_ERROR_MM[1]:g} mm or above"
+        )
+        L.append(f"- over all {len(err)} trials with an estimate: median pose error "
+                 f"{mm:.1f} mm and {deg:.1f}°, {verdict}.")  # fmt: skip
+    for outcome, name in (("e_r", "E_r"), ("e_p", "E_p"), ("ignored", "ignored")):
+        rs = report.reasons(records, outcome)
+        n = sum(rs.values())
+        if n:
+            L.append(f"- all rows, {name} ({n} of {len(records)} trials): {_reasons_text(rs, 3)}.")
+    return L
+
+
 def _findings(runs, models) -> list[str]:
     """Sentences computed from the logs: the leading failure per row and how far the pose
     errors go beyond the paper's."""
     L = ["Findings from the logs:", ""]
+    L += _overall(runs, models)
     for obj, by in runs.items():
         syms = _symmetries(obj, models)
         for row, rd in by.items():
