@@ -40,7 +40,8 @@ def save_png(fig, path: str | Path, dpi: int = 110) -> Path:
 def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
     """Figure 16: r_rp (a) and r_r (b) per object, bars red/green/blue for the initial,
     empirical and best-achievable rows; the paper's bar (hatched, pale) beside graspexp's
-    (solid) for each row. A row that was not run, or has no counted trial, gets no bar."""
+    (solid) for each row. A zero rate is marked "0"; a row that was not run, or has no counted
+    trial, gets no bar but a "–"."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
@@ -62,7 +63,8 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
             for j, row in enumerate(report.MODES):
                 tr = by_key.get((obj, row))
                 x = i + (j - 1) * 2.2 * width
-                paper = getattr(tr.paper, rate) if tr is not None and tr.paper else None
+                pc = tr.paper if tr is not None else report.paper_counts(obj, row)
+                paper = getattr(pc, rate) if pc is not None else None
                 ours = getattr(tr.counts, rate) if tr is not None else None
                 colour = ROW_COLOURS[row]
                 if paper is not None:
@@ -71,7 +73,11 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
                 if ours is not None:
                     ax.bar(x + width / 2, ours, width, color=colour, edgecolor="black",
                            linewidth=0.6)  # fmt: skip
+                if not ours:  # a zero rate, or a row not run (no counted trial): say so
+                    ax.text(x + width / 2, 0.01, "0" if ours == 0 else "–", ha="center",
+                            va="bottom", fontsize=6, color=colour)  # fmt: skip
         ax.set_xticks(range(len(objects)), objects)
+        ax.set_xlim(-0.5, len(objects) - 0.5)
         ax.set_ylim(0.0, 1.0)
         ax.set_title(title, fontsize=10)
         ax.grid(axis="y", linewidth=0.4, alpha=0.5)
