@@ -1,1 +1,7 @@
 """Benchmarks run by `make bench`: each bench_*.py module has main() that prints its results."""
+
+import os
+
+# Offscreen rendering (software Mesa) unless the user chose a backend; before mujoco is imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])

@@ -327,6 +327,8 @@ class FloorSection(Frozen):
 
     solref: tuple[Positive, Positive] = (0.03, 0.25)
     solimp: tuple[UnitFloat, UnitFloat, Positive] = (0.6, 0.95, 0.02)
+    finger_solref: tuple[Positive, Positive] = (0.03, 1.0)
+    finger_solimp: tuple[UnitFloat, UnitFloat, Positive] = (0.05, 0.3, 0.03)
     friction: Positive = 0.8
     rgba: tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat] = (0.42, 0.48, 0.42, 1.0)
 
@@ -355,7 +357,7 @@ class GripperSection(Frozen):
 class FTSection(Frozen):
     """Collision detection from the F/T residual: thresholds (N, N m), check period (steps)."""
 
-    force_threshold_n: Positive = 4.0
+    force_threshold_n: Positive = 6.0
     torque_threshold_nm: Positive = 0.8
     check_every: Annotated[int, Field(ge=1, le=50)] = 1
     noise_force_n: NonNegative = 0.0

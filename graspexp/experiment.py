@@ -431,24 +431,23 @@ def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
         return GraspDensity.load(path)
     from graspexp.objects import load_object
     from graspexp.scene import build_scene
-    from graspexp.vision.initial import initial_density
-    from graspexp.vision.model import visual_model
+    from graspexp.vision.perception import Perception
 
     platform = PlatformConfig.model_validate(config["platform"]) if config else None
     dens = DensitySection.model_validate(config["experiment"]["density"]) if config else None
-    model = load_object(obj)
-    scene = build_scene(model, platform)
-    try:
-        descriptors = visual_model(model, scene.model, scene.data)
-    finally:
-        scene.close()
     bandwidths = {}
     if dens is not None:
         bandwidths = {
             "position_bandwidth": dens.position_bandwidth_mm / 1000.0,
             "orientation_bandwidth": float(np.radians(dens.orientation_bandwidth_deg)),
         }
-    h = initial_density(descriptors, np.random.default_rng(seed), **bandwidths)
+    model = load_object(obj)
+    scene = build_scene(model, platform)
+    try:
+        with Perception(model, scene) as perception:
+            h = perception.initial_density(np.random.default_rng(seed), **bandwidths)
+    finally:
+        scene.close()
     path.parent.mkdir(parents=True, exist_ok=True)
     h.save(path)
     return h

@@ -134,6 +134,25 @@ def _configure_world(spec: mujoco.MjSpec, platform: PlatformConfig, floor_offset
     spec.visual.global_.offheight = max(cams.height, 480)
 
 
+def _soft_fingertips(spec: mujoco.MjSpec, platform: PlatformConfig) -> None:
+    """Explicit floor-finger contact pairs that are softer than the floor's contact with
+    objects: the foam yields under the fingertips, so the gripper can push a few millimetres
+    into it to grasp thin objects (paper §5.1) without the F/T sensor reading a collision.
+    (The default contact, tuned so that dropped objects bounce lightly, reads ~1.3 N per mm
+    under the position-servoed arm.)"""
+    fl = platform.floor
+    for geom in list(spec.geoms):
+        if geom.name.startswith("finger_") and geom.contype:
+            pair = spec.add_pair()
+            pair.name = f"floor_{geom.name}"
+            pair.geomname1 = "floor"
+            pair.geomname2 = geom.name
+            pair.condim = 3
+            pair.solref = list(fl.finger_solref)
+            pair.solimp = [*fl.finger_solimp, 0.5, 2.0]
+            pair.friction = [fl.friction, fl.friction, 0.005, 0.0001, 0.0001]
+
+
 def _configure_robot(spec: mujoco.MjSpec, platform: PlatformConfig) -> None:
     grip = platform.gripper
     act = spec.actuator("act_gripper")
@@ -263,6 +282,7 @@ def build_spec(
         # The shared names (joint1, tcp, ...) stay unprefixed; MuJoCo warns about that, but
         # the names are unique and `write_xml` output reloads (tested).
         spec.attach(robot, prefix="", frame=frame)
+    _soft_fingertips(spec, platform)
     if obj is not None:
         add_object(spec, obj, object_pose, static=static_object)
     return spec

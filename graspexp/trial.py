@@ -215,9 +215,9 @@ class GraspTrials:
     def perception(self):
         """The stereo pose estimator (built on first use: it loads the visual model)."""
         if self._perception is None:
-            from graspexp.vision import Perception
+            from graspexp.vision.perception import Perception
 
-            self._perception = Perception(self.obj, self.scene.model)
+            self._perception = Perception(self.obj, self.scene)
         return self._perception
 
     def estimate_pose(self, ctx: TrialContext) -> str:
