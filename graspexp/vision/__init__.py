@@ -2,4 +2,28 @@
 6-D pose estimation and initial grasp densities (paper §4.3 and §5).
 
 Perception sees only rendered images and the rig's calibration, never the simulator state.
+
+One call for the experiment (objects.ObjectModel `obj`, scene.Scene `scene`)::
+
+    from graspexp.vision import Perception, initial_density_for
+
+    perception = Perception(obj, scene)     # visual models from assets/objects/visual/ (cached)
+    est = perception.estimate()             # one stereo view of scene.data
+    if est.ok:                              # est.pose: object_to_world (se3.Pose)
+        ...                                 # est.score, est.timing {"render","extract","pose"} s
+    else:                                   # est.reason: "object not visible", "poor fit: ..."
+        ...                                 # the paper's "pose estimation failed"
+    h = perception.initial_density(rng)     # GraspDensity (object frame) from the edges
+    h = initial_density_for(obj, rng)       # the same without a scene at hand
+
+Modules: camera (render, calibration, rectification), edges (2-D edges on the colour
+gradient, epipolar matching, descriptors, floor removal), model (the accumulated model and the
+view-aware model of resting poses), pose (PoseEstimator, pose_error), initial (edge grasps),
+perception (the entry point), pictures (Figures 7 and 11, overlays), evaluate (`graspexp
+perceive`), testscene (a small world for tests).
 """
+
+from graspexp.vision.perception import Perception, initial_density_for
+from graspexp.vision.pose import PoseEstimate, pose_error
+
+__all__ = ["Perception", "PoseEstimate", "initial_density_for", "pose_error"]

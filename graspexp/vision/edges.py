@@ -156,9 +156,15 @@ def _colour_gradient(image: np.ndarray, depth: int) -> tuple[np.ndarray, np.ndar
     red object on a grey-green floor can have no contrast in grey)."""
     gx = cv2.Sobel(image, depth, 1, 0, ksize=3)
     gy = cv2.Sobel(image, depth, 0, 1, ksize=3)
-    m = gx.astype(np.float32) ** 2 + gy.astype(np.float32) ** 2
-    k = np.argmax(m, axis=2)[..., None]
-    return np.take_along_axis(gx, k, 2)[..., 0], np.take_along_axis(gy, k, 2)[..., 0]
+    m = cv2.magnitude(
+        gx.reshape(-1).astype(np.float32, copy=False), gy.reshape(-1).astype(np.float32, copy=False)
+    ).reshape(gx.shape)
+    m0, m1, m2 = m[..., 0], m[..., 1], m[..., 2]
+    c1 = (m1 > m0) & (m1 >= m2)
+    c2 = (m2 > m0) & (m2 > m1)
+    ox = np.where(c2, gx[..., 2], np.where(c1, gx[..., 1], gx[..., 0]))
+    oy = np.where(c2, gy[..., 2], np.where(c1, gy[..., 1], gy[..., 0]))
+    return ox, oy
 
 
 def _canny(image: np.ndarray, params: EdgeParams):

@@ -57,6 +57,7 @@ class PoseParams:
     nms_distance: float = 0.01
     nms_angle_deg: float = 15.0
     coarse_icp: bool = False
+    coarse_explained: int = 40
     coarse_yaw_offsets_deg: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
     batched: bool = True
     coarse_points: int = 100
@@ -488,8 +489,11 @@ class PoseEstimator:
             dd = images.distances(mw.reshape(-1, 3)).reshape(h, -1, 2)
             g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2).mean(axis=2)
             score = score * (g * w).sum(1) / np.maximum(w.sum(1), 1)
-            for k in range(h):
-                score[k] *= images.explained(mw[k, w[k] > 0], p.coarse_sigma_px)
+            top = set(np.argsort(-score)[: p.coarse_explained].tolist())
+            for k in range(h):  # the image edges explained: only for the likeliest ones
+                score[k] *= (
+                    images.explained(mw[k, w[k] > 0], p.coarse_sigma_px) if k in top else 0.0
+                )
         return score, rot, tr
 
     def _expected_batch(self, mw: np.ndarray, mt: np.ndarray) -> np.ndarray:
