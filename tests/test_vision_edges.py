@@ -118,3 +118,30 @@ def test_stereo_rectification_requires_a_baseline():
     c = CameraCalibration("a", 640, 480, k, np.eye(3), np.zeros(3))
     with pytest.raises(GraspexpError):
         calibrate_stereo(c, c)
+
+
+def test_edge_masks_keep_edges_along_the_rows_and_drop_floor_texture():
+    """The 2-D masks returned with the descriptors see all four top edges of a box turned so
+    that two of them run along the epipolar rows, and lose most floor-texture edge pixels."""
+    from graspexp.vision.edges import edge_mask
+
+    m, d = _scene()
+    d.qpos[:3] = [0.45, 0.0, HALF[2]]
+    mujoco.mj_forward(m, d)
+    with StereoCamera(m, d) as cam:
+        left, right = cam.render(d)
+        _desc, edges = extract_descriptors(cam.calibration, left, right, return_edges=True)
+        rot = d.xmat[1].reshape(3, 3)
+        s = np.linspace(-0.8, 0.8, 9)
+        for free in (0, 1):  # the top edges along the box's x (rows) and along its y
+            for sign in (-1, 1):
+                pts = np.zeros((len(s), 3))
+                pts[:, free] = s * HALF[free]
+                pts[:, 1 - free] = sign * HALF[1 - free]
+                pts[:, 2] = HALF[2]
+                uv, _z = cam.calibration.project_rectified(pts @ rot.T + d.xpos[1], 0)
+                ij = np.round(uv).astype(int)
+                near = [edges.left[v - 1 : v + 2, u - 1 : u + 2].any() for u, v in ij]
+                assert np.mean(near) > 0.8, (free, sign)
+    raw = edge_mask(left)
+    assert edges.left.sum() < 0.8 * raw.sum()
