@@ -75,9 +75,9 @@ class PoseParams:
     edge_tolerance_px: float = 2.0
     min_scene: int = 3
     min_inliers: int = 8
-    min_inlier_fraction: float = 0.4
+    min_inlier_fraction: float = 0.5
     min_coverage: float = 0.15
-    min_edge_fraction: float = 0.75
+    min_edge_fraction: float = 0.8
     max_rms: float = 0.003
 
 
