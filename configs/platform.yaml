@@ -11,9 +11,10 @@ floor:
   solref: [0.03, 0.25]     # time constant (s), damping ratio: light bounces
   solimp: [0.6, 0.95, 0.02]
   # Floor-finger pairs: the foam yields under the fingertips (low impedance), so the gripper
-  # can push a few mm into it (paper §5.1): ~2 N at 5 mm instead of ~12 N with the contact above.
+  # can push about a centimetre into it (paper §5.1): ~2 N at 10 mm instead of ~18 N with the
+  # contact above (measured under the position-servoed arm; see tests/test_robot.py).
   finger_solref: [0.03, 1.0]
-  finger_solimp: [0.05, 0.3, 0.03]
+  finger_solimp: [0.02, 0.2, 0.05]
   friction: 0.8
   rgba: [0.42, 0.48, 0.42, 1.0]
 
@@ -36,6 +37,8 @@ gripper:
 ft:
   force_threshold_n: 6.0   # residual |F_measured - F_expected| that means a collision
   torque_threshold_nm: 0.8   # ~ the force threshold at the TCP (0.18 m below the sensor)
+  closing_force_threshold_n: 15.0   # while closing: the first finger to touch pushes the
+  closing_torque_threshold_nm: 2.5  # object until the second arrives (~7 N measured)
   check_every: 1           # steps between residual checks (1 = every 2 ms)
   noise_force_n: 0.0       # std of Gaussian noise added to the readings (0 = ideal sensor)
   noise_torque_nm: 0.0

@@ -328,7 +328,7 @@ class FloorSection(Frozen):
     solref: tuple[Positive, Positive] = (0.03, 0.25)
     solimp: tuple[UnitFloat, UnitFloat, Positive] = (0.6, 0.95, 0.02)
     finger_solref: tuple[Positive, Positive] = (0.03, 1.0)
-    finger_solimp: tuple[UnitFloat, UnitFloat, Positive] = (0.05, 0.3, 0.03)
+    finger_solimp: tuple[UnitFloat, UnitFloat, Positive] = (0.02, 0.2, 0.05)
     friction: Positive = 0.8
     rgba: tuple[UnitFloat, UnitFloat, UnitFloat, UnitFloat] = (0.42, 0.48, 0.42, 1.0)
 
@@ -359,6 +359,8 @@ class FTSection(Frozen):
 
     force_threshold_n: Positive = 6.0
     torque_threshold_nm: Positive = 0.8
+    closing_force_threshold_n: Positive = 15.0
+    closing_torque_threshold_nm: Positive = 2.5
     check_every: Annotated[int, Field(ge=1, le=50)] = 1
     noise_force_n: NonNegative = 0.0
     noise_torque_nm: NonNegative = 0.0

@@ -434,6 +434,7 @@ class Robot:
         monitor: bool,
         name: str,
         steps: int | None = None,
+        thresholds: tuple[float, float] | None = None,
     ) -> tuple[str, Collision | None, Samples, float]:
         """Follow arm targets (n, 6) and gripper gap targets ((n,) or scalar), one row per
         control period of `steps` physics steps; stop at an F/T collision when monitoring."""
@@ -456,7 +457,9 @@ class Robot:
         arm_ctrl = self._arm_ctrl
         arm_q = self.ids.arm_qpos
         w = self._residual_map
-        f2, t2 = self._f2, self._t2
+        f2, t2 = (
+            (self._f2, self._t2) if thresholds is None else (thresholds[0] ** 2, thresholds[1] ** 2)
+        )
         sl = self._sens
         gi = self._grip_ctrl
         gap_i = self.ids.finger_gap
@@ -570,7 +573,14 @@ class Robot:
         return self._result(name, ended, ended == "done", t0, samples, col)
 
     def _gripper_move(
-        self, target_gap: float, full_time: float, settle: float, *, monitor: bool, name: str
+        self,
+        target_gap: float,
+        full_time: float,
+        settle: float,
+        *,
+        monitor: bool,
+        name: str,
+        thresholds: tuple[float, float] | None = None,
     ):
         steps = self.check_steps if monitor else self.free_steps
         period = steps * self.dt
@@ -585,7 +595,7 @@ class Robot:
             ]
         )
         arm = np.repeat(self.data.ctrl[self._arm_ctrl][None], len(gaps), axis=0)
-        return self._execute(arm, gaps, monitor=monitor, name=name)
+        return self._execute(arm, gaps, monitor=monitor, name=name, thresholds=thresholds)
 
     # -- primitives of a trial -------------------------------------------------------------
 
@@ -621,12 +631,16 @@ class Robot:
 
     def close_gripper(self) -> PrimitiveResult:
         """Close the fingers (force-limited) and check closure: 'holding' when the gap stays
-        above `void_gap` (something between the fingers), 'void' otherwise; F/T-monitored."""
+        above `void_gap` (something between the fingers), 'void' otherwise. F/T-monitored with
+        the closing thresholds: the first finger to touch pushes the object until the second
+        arrives (paper §5.1: the object may shift while the gripper closes), which the sensor
+        reads; a collision is a push well beyond that."""
         t0 = float(self.data.time)
-        g = self.platform.gripper
+        g, ft = self.platform.gripper, self.platform.ft
         ended, col, samples, _ = self._gripper_move(
-            0.0, g.close_time, 0.15, monitor=True, name="close"
-        )
+            0.0, g.close_time, 0.15, monitor=True, name="close",
+            thresholds=(ft.closing_force_threshold_n, ft.closing_torque_threshold_nm),
+        )  # fmt: skip
         if ended == "collision":
             return self._result("close", ended, False, t0, samples, col)
         gap = self.scene.finger_gap()

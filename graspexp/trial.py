@@ -170,11 +170,20 @@ class GraspTrials:
             ctx.timing["physics_s"] += seconds
 
     def _do(self, ctx: TrialContext, primitive, *args, **kwargs) -> PrimitiveResult:
-        """Run a robot primitive, log its samples, count its time as physics."""
+        """Run a robot primitive, log its samples, count its time as physics. After an F/T
+        collision, what truly touched (ground truth, for the log only) is recorded."""
         t = time.perf_counter()
         res = primitive(*args, **kwargs)
         ctx.timing["physics_s"] += time.perf_counter() - t
         self._log_samples(ctx, res)
+        if res.collision is not None:
+            ctx.events["ft_collision"] = {
+                **res.collision.to_dict(),
+                "true_contacts": sorted(
+                    {f"{c.robot_geom}/{c.other_geom}" for c in
+                     robot_contacts(self.scene, include_pads_on_object=True)}
+                ),
+            }  # fmt: skip
         return res
 
     def _log_samples(self, ctx: TrialContext, res: PrimitiveResult) -> None:
@@ -319,6 +328,10 @@ class GraspTrials:
         return False
 
     def approach(self, ctx: TrialContext) -> str:
+        """Open the fingers (the planner checked the approach with them open), follow the
+        planned path to the pre-grasp, then the straight line to the grasp; F/T-monitored."""
+        if self.scene.finger_gap() < self.platform.gripper.max_opening - 0.001:
+            self._do(ctx, self.robot.open_gripper)
         ctx.object_before_close = self.scene.object_pose()
         path = ctx.plan.path[1:] if ctx.plan is not None and ctx.plan.path is not None else None
         res = self._do(ctx, self.robot.follow_path, path, monitor=True, name="approach")

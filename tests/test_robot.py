@@ -260,7 +260,7 @@ def _drive_and_time(robot, target: Pose) -> tuple[float, float]:
 
 
 def test_driving_into_the_floor_is_an_ft_collision(robot):
-    """The foam yields under the fingertips for a few millimetres (paper §5.1: the gripper
+    """The foam yields under the fingertips for about a centimetre (paper §5.1: the gripper
     pushes slightly into it to grasp thin objects); pushing on is a collision."""
     below = Pose(np.array([0.40, -0.20, -0.03]), TOP_DOWN)
     pre = below @ Pose(np.array([0.0, 0.0, -0.08]), IDENTITY)
@@ -270,7 +270,7 @@ def test_driving_into_the_floor_is_an_ft_collision(robot):
     assert first is not None and detected is not None
     # The TCP is midway along the 20 mm pads: the fingertips are 10 mm below it.
     depth = -(robot.scene.tcp_pose().position[2] - 0.010)
-    assert 0.002 < depth < 0.012, depth
+    assert 0.005 < depth < 0.020, depth
     assert detected - first < 0.2
     # The primitive itself stops on it.
     d = robot.scene.data
@@ -280,7 +280,7 @@ def test_driving_into_the_floor_is_an_ft_collision(robot):
     res = robot.move_line(below, 0.08, monitor=True, name="approach")
     assert res.ended == "collision" and not res.ok
     assert res.collision is not None and res.collision.during == "approach"
-    assert robot.scene.tcp_pose().position[2] - 0.010 > -0.015  # stopped before pushing far in
+    assert robot.scene.tcp_pose().position[2] - 0.010 > -0.025  # stopped before pushing far in
 
 
 def test_driving_into_the_object_is_an_ft_collision(robot):
