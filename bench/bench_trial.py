@@ -1,0 +1,77 @@
+"""Trial cost against its physics: a short real run (vision, planner, robot, log), with the time
+of the bare mj_step calls it makes measured in the same run.
+
+The goal (issue 5): a trial costs within twice its physics stepping time. Ratios are what to
+compare across machines; absolute times are information only.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from graspexp import experiment
+from graspexp.config import load_experiment
+
+OBJECT = "pan"
+SUCCESSES = 2
+
+
+class StepTimer:
+    """Wraps mujoco.mj_step to add up the time spent inside it (the wrapper's own cost, a
+    fraction of a microsecond per call, is counted as physics: the ratio is conservative)."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self.calls = 0
+        self._step = mujoco.mj_step
+
+    def __call__(self, m, d, nstep=1):
+        t = time.perf_counter()
+        self._step(m, d, nstep)
+        self.seconds += time.perf_counter() - t
+        self.calls += 1
+
+    def __enter__(self):
+        mujoco.mj_step = self
+        return self
+
+    def __exit__(self, *exc):
+        mujoco.mj_step = self._step
+
+
+def main() -> None:
+    cfg, platform, fsm = load_experiment()
+    config = {
+        "experiment": cfg.model_dump(mode="json"),
+        "platform": platform.model_dump(mode="json"),
+        "fsm": str(fsm),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        density = experiment.density_path(root, "initial")
+        experiment.ensure_initial_density(OBJECT, density, config)
+        spec = experiment.RunSpec(
+            object=OBJECT, mode="initial", run_dir=root / "initial", density_path=density,
+            seed=0, workers=1, max_trials=2000, successes=SUCCESSES, config=config,
+        )  # fmt: skip
+        with StepTimer() as steps:
+            t0 = time.perf_counter()
+            summary = experiment.run(spec, progress=False)
+            wall = time.perf_counter() - t0
+    timing = summary["timing"]
+    moved = summary["s"] + summary["e_r"]
+    print(f"   {OBJECT}, initial density, {SUCCESSES} successes: {summary['trials']} trials "
+          f"(s {summary['s']}, e_r {summary['e_r']}, e_p {summary['e_p']}, "
+          f"ignored {summary['ignored']}), {moved} with arm motion")  # fmt: skip
+    print(f"   simulated time      {summary['sim_s']:8.1f} s")
+    print(f"   wall time           {wall:8.2f} s   ({summary['trials'] / wall:.1f} trials/s)")
+    print(f"   bare mj_step        {steps.seconds:8.2f} s   ({steps.calls} calls)")
+    print(f"   wall / mj_step      {wall / steps.seconds:8.2f}     (goal: <= 2)")
+    for key in ("physics_s", "perception_s", "planning_s", "logging_s"):
+        share = timing.get(key, 0.0) / wall
+        print(f"   {key[:-2]:<19} {timing.get(key, 0.0):8.2f} s   ({100 * share:4.1f}% of wall)")
+    print(f"   real time factor    {summary['sim_s'] / wall:8.1f} x")
