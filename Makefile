@@ -16,8 +16,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The main job on the default configuration (configs/experiment.yaml): the pan's initial
+# density from the cameras, learning, evaluation, best-achievable grasps, the Figure 15 rows.
+# --resume makes it idempotent: a finished run adds nothing, a killed one continues.
 run: $(STAMP)
-	$(BIN)/graspexp density demo --out runs/demo
+	$(BIN)/graspexp learn pan --resume
+	$(BIN)/graspexp evaluate pan --resume
+	$(BIN)/graspexp evaluate pan --best-achievable --resume
+	$(BIN)/graspexp table runs/pan
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
