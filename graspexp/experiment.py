@@ -256,6 +256,13 @@ class _Progress:
             self.bar.stop()
 
 
+def _previous_logging_s(spec: RunSpec) -> float:
+    try:
+        return float(json.loads(spec.summary_path.read_text())["timing"]["logging_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0.0
+
+
 def _refuse_existing(spec: RunSpec, resume: bool) -> None:
     if spec.log_path.exists() and not resume:
         raise GraspexpError(
@@ -272,7 +279,9 @@ def run(spec: RunSpec, *, resume: bool = False, progress: bool | None = None) ->
     _refuse_existing(spec, resume)
     spec.run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    logging_s = 0.0
+    # Log writing happens here, not in the trials: its time is carried over from the summary
+    # of the sessions that finished (a killed session's share is lost with its summary).
+    logging_s = _previous_logging_s(spec) if resume else 0.0
     with RunLog(spec.log_path, spec.header(), resume=resume) as log:
         chains = [ChainState() for _ in range(spec.workers)]
         for rec in log.trials:
