@@ -233,7 +233,7 @@ class GraspTrials:
         """Park the arm out of view, take a stereo pair, estimate the object's pose."""
         self._do(ctx, self.robot.park)
         t = time.perf_counter()
-        est = self.perception.estimate(self.scene.data)
+        est = self.perception.estimate(self.scene.data, ctx.rng)
         ctx.timing["perception_s"] += time.perf_counter() - t
         now = float(self.scene.data.time) - ctx.t0
         if not est.ok:
