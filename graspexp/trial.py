@@ -112,15 +112,16 @@ class GraspTrials:
         self.robot.rng = rng
         d = self.scene.data
         wall0 = time.perf_counter()
-        if self.relocate:
+        ctx = TrialContext(tlog=tlog, rng=rng, t0=float(d.time))
+        if self.relocate:  # the supervisor drops the object at a new random pose
             t = time.perf_counter()
             placed = self.robot.drop_object_randomly(rng)
-            self._physics(time.perf_counter() - t, None)
+            ctx.timing["physics_s"] += time.perf_counter() - t
             if not placed.ok:
-                tlog.text(0.0, f"supervisor could not place the object: {placed.reasons}", 3)
+                now = float(d.time) - ctx.t0
+                tlog.text(now, f"supervisor could not place the object: {placed.reasons}", 3)
             self.start = self.fsm.initial
             self.relocate = False
-        ctx = TrialContext(tlog=tlog, rng=rng, t0=float(d.time))
         self._supervisor_relocates = False
         true_start = self.scene.object_pose()
         result = self.fsm.run(
@@ -164,10 +165,6 @@ class GraspTrials:
         self.scene.close()
 
     # -- helpers ------------------------------------------------------------------------------
-
-    def _physics(self, seconds: float, ctx: TrialContext | None) -> None:
-        if ctx is not None:
-            ctx.timing["physics_s"] += seconds
 
     def _do(self, ctx: TrialContext, primitive, *args, **kwargs) -> PrimitiveResult:
         """Run a robot primitive, log its samples, count its time as physics. After an F/T
