@@ -364,15 +364,14 @@ def summarize_run(
     timing["logging_s"] = timing.get("logging_s", 0.0) + logging_s
     got = report.summarize(records)
     quota_met = got["s"] if spec.successes is not None else got["s"] + got["e_r"] + got["e_p"]
+    header = spec.header()
     return {
         "object": spec.object,
         "mode": spec.mode,
         **got,
-        "seed": spec.seed,
-        "workers": spec.workers,
-        "quota": {"successes": spec.successes, "trials": spec.trials},
+        **{k: header[k] for k in ("seed", "workers", "quota")},
         "quota_met": quota_met >= spec.quota,
-        "density": None if spec.density_path is None else str(spec.density_path),
+        "density": header["density"],
         "wall_s": wall_s,
         "trials_this_session": session_trials,
         "trials_per_s": session_trials / wall_s if wall_s > 0 else None,
