@@ -39,6 +39,8 @@ from graspexp.vision.model import ViewModel
 
 __all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
 
+_KNN = 16  # neighbours per query of the whole model's tree (see _nearest_visible)
+
 
 @dataclass(frozen=True)
 class PoseParams:
@@ -140,16 +142,21 @@ def _exp_so3(w: np.ndarray) -> np.ndarray:
 
 
 def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    h, w = img.shape
+    """img (h, w) or (h, w, c) sampled at float pixels (u, v) (n,), clamped to the border;
+    returns (n,) or (n, c) float64."""
+    h, w = img.shape[:2]
     u = np.clip(u, 0.0, w - 1.001)
     v = np.clip(v, 0.0, h - 1.001)
     u0 = u.astype(np.int32)
     v0 = v.astype(np.int32)
     fu = u - u0
     fv = v - v0
-    return (img[v0, u0] * (1 - fu) + img[v0, u0 + 1] * fu) * (1 - fv) + (
-        img[v0 + 1, u0] * (1 - fu) + img[v0 + 1, u0 + 1] * fu
-    ) * fv
+    flat = img.reshape(h * w, -1)
+    i = v0 * w + u0
+    a, b, c, d = flat[i], flat[i + 1], flat[i + w], flat[i + w + 1]
+    fu, fv = fu[:, None], fv[:, None]
+    out = (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
+    return out[:, 0] if img.ndim == 2 else out
 
 
 class _Images:
@@ -162,14 +169,16 @@ class _Images:
         self.baseline = stereo.baseline
         self.dt = []
         self.grad = []
+        self.dtg = []  # per image (h, w, 3) float32: distance, d/du, d/dv (one gather for all)
         for m in (edges.left, edges.right):
             dt = cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 5)
             self.dt.append(dt)
             gx = cv2.Sobel(dt, cv2.CV_32F, 1, 0, ksize=3) / 8.0
             gy = cv2.Sobel(dt, cv2.CV_32F, 0, 1, ksize=3) / 8.0
             self.grad.append((gx, gy))
-
-        self.region: list[np.ndarray] = []
+            self.dtg.append(np.dstack([dt, gx, gy]))
+        self.region: list = []
+        self._discs: dict[int, np.ndarray] = {}
 
     def set_region(self, world: np.ndarray, radius_px: float) -> None:
         """The object's image region: within radius_px of the projections of world points
@@ -200,32 +209,47 @@ class _Images:
     def explained(self, world: np.ndarray, tol_px: float) -> float:
         """Fraction of the region's edge pixels (both images) within about tol_px of a
         projected world point (n, 3) (points drawn into the crop, dilated by a disc)."""
-        xr = self.rect(world)
-        hit = tot = 0
+        w = np.asarray(world, float)
+        return float(self.explained_batch(w[None], np.ones((1, len(w)), bool), tol_px)[0])
+
+    def explained_batch(self, world: np.ndarray, valid: np.ndarray, tol_px: float) -> np.ndarray:
+        """`explained` of H point sets at once: world (H, N, 3), of which the points valid
+        (H, N) count; returns (H,). The H crops are stacked in one image, separated by empty
+        rows wider than the disc, and dilated in one call."""
+        nh = world.shape[0]
         k = 2 * round(tol_px) + 1
-        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        disc = self._discs.get(k)
+        if disc is None:
+            disc = self._discs[k] = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        xr = self.rect(world.reshape(-1, 3))
+        hit = np.zeros(nh)
+        tot = 0
         for cam, ((u0, v0, u1, v1), e) in enumerate(self.region):
-            if len(e) == 0 or len(world) == 0:
+            if len(e) == 0 or world.shape[1] == 0:
                 continue
-            uv, _ = self.project(xr, cam)
-            ij = np.round(uv).astype(int) - [u0, v0]
-            ok = (ij[:, 0] >= 0) & (ij[:, 0] < u1 - u0) & (ij[:, 1] >= 0) & (ij[:, 1] < v1 - v0)
-            mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
-            mask[ij[ok, 1], ij[ok, 0]] = 1
-            mask = cv2.dilate(mask, disc)
-            hit += int(mask[e[:, 1], e[:, 0]].sum())
+            uv = self.pixels(xr, cam)
+            ij = np.round(uv).astype(int).reshape(nh, -1, 2) - [u0, v0]
+            cw, ch = u1 - u0, v1 - v0
+            ok = valid & (ij[..., 0] >= 0) & (ij[..., 0] < cw) & (ij[..., 1] >= 0)
+            ok &= ij[..., 1] < ch
+            hh, nn = np.nonzero(ok)
+            stride = ch + k // 2 + 1
+            canvas = np.zeros((nh * stride, cw), np.uint8)
+            canvas[hh * stride + ij[hh, nn, 1], ij[hh, nn, 0]] = 1
+            canvas = cv2.dilate(canvas, disc).reshape(nh, stride, cw)
+            hit += canvas[:, e[:, 1], e[:, 0]].sum(axis=1)
             tot += len(e)
-        return hit / tot if tot else 0.0
+        return hit / tot if tot else np.zeros(nh)
 
     def rect(self, world: np.ndarray) -> np.ndarray:
         return (world - self.centre) @ self.rot
 
     def project(self, xr: np.ndarray, cam: int) -> tuple[np.ndarray, np.ndarray]:
         """Pixels (n, 2) and the Jacobian (n, 2, 3) d(pixel)/d(X_r) in camera `cam`."""
+        uv = self.pixels(xr, cam)
         x = xr[:, 0] - (self.baseline if cam == 1 else 0.0)
         y, z = xr[:, 1], np.maximum(xr[:, 2], 1e-6)
-        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
-        uv = np.stack([fx * x / z + cx, fy * y / z + cy], 1)
+        fx, fy = self.K[0, 0], self.K[1, 1]
         jac = np.zeros((len(z), 2, 3))
         jac[:, 0, 0] = fx / z
         jac[:, 0, 2] = -fx * x / z**2
@@ -233,13 +257,20 @@ class _Images:
         jac[:, 1, 2] = -fy * y / z**2
         return uv, jac
 
+    def pixels(self, xr: np.ndarray, cam: int) -> np.ndarray:
+        """Pixels (n, 2) in camera `cam` of rectified-left points xr (n, 3)."""
+        x = xr[:, 0] - (self.baseline if cam == 1 else 0.0)
+        y, z = xr[:, 1], np.maximum(xr[:, 2], 1e-6)
+        fx, fy, cx, cy = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]
+        return np.stack([fx * x / z + cx, fy * y / z + cy], 1)
+
     def distances(self, world: np.ndarray) -> np.ndarray:
         """Distance (n, 2) in px from each world point's projection to the nearest 2-D edge
         in the left and the right image."""
         xr = self.rect(world)
         out = []
         for cam in (0, 1):
-            uv, _ = self.project(xr, cam)
+            uv = self.pixels(xr, cam)
             out.append(_bilinear(self.dt[cam], uv[:, 0], uv[:, 1]))
         return np.stack(out, 1)
 
@@ -265,6 +296,9 @@ class PoseEstimator:
         self._trees: dict[tuple[int, bool], tuple[np.ndarray, cKDTree]] = {}
         self._sparse = False  # during the coarse stage: at most `coarse_points` per view
         self._cos_gate = np.cos(np.radians(params.max_tangent_deg))
+        self._model_tree = cKDTree(self.model.positions)
+        few = vm.visible.sum(axis=0) < 3  # views that see almost nothing use the whole model
+        self._vis_dense = vm.visible | few[None, :]
 
     # -- the model seen from a pose ----------------------------------------------------------
 
@@ -410,6 +444,44 @@ class PoseEstimator:
         out[:k], w[:k] = idx[:k], 1.0
         return out, w
 
+    def _nearest_visible(self, local: np.ndarray, views: np.ndarray, gate: float):
+        """Nearest model descriptor visible in view views[i] to each object-frame point
+        local[i] (M, 3), within `gate`: distances (M,) (inf: none) and model indices (M,).
+
+        One query of the whole model for the `_KNN` nearest; the first visible one among them
+        is the answer, and points whose `_KNN` nearest are all within the gate yet unseen fall
+        back to the view's own tree (so the result is that of the per-view trees)."""
+        n = len(self.model)
+        dist, nb = self._model_tree.query(local, k=_KNN, distance_upper_bound=gate)
+        have = nb < n
+        vis = np.zeros(have.shape, bool)
+        vis[have] = self._vis_dense[nb[have], np.broadcast_to(views[:, None], have.shape)[have]]
+        first = np.argmax(vis, axis=1)
+        rows = np.arange(len(local))
+        found = vis[rows, first]
+        d = np.where(found, dist[rows, first], np.inf)
+        mi = np.where(found, nb[rows, first], 0)
+        for i in np.flatnonzero(~found & have[:, -1]):
+            idx, tree = self._visible(int(views[i]))
+            di, j = tree.query(local[i], distance_upper_bound=gate)
+            if np.isfinite(di):
+                d[i], mi[i] = di, idx[j]
+        return d, mi
+
+    def _match_batch(self, rot: np.ndarray, tr: np.ndarray, scene: Descriptors, gate: float):
+        """`_match` of H poses at once (rot (H, 3, 3), tr (H, 3)) against the dense visible
+        model of each: scene mask (H, S) and model indices (H, S)."""
+        h = len(rot)
+        d = np.einsum("hji,hj->hi", rot, self.rig - tr)
+        views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
+        local = np.einsum("hsj,hji->hsi", scene.positions[None] - tr[:, None], rot)  # (H, S, 3)
+        tl = np.einsum("sj,hji->hsi", scene.tangents, rot)
+        ns = len(scene)
+        dist, mi = self._nearest_visible(local.reshape(-1, 3), np.repeat(views, ns), gate)
+        mi = mi.reshape(h, ns)
+        cos = np.abs(np.sum(tl * self.model.tangents[mi], axis=-1))
+        return np.isfinite(dist).reshape(h, ns) & (cos > self._cos_gate), mi
+
     def _hypotheses_batched(self, sub: Descriptors, images, yaws, scene_tree):
         """All resting poses x yaws at once: translation vote, then the score
         fs x fm x (2-D soft edge agreement), with fs measured on the vote's scene subset.
@@ -431,37 +503,40 @@ class PoseEstimator:
         w = np.stack([b for _, b in pad])  # (H, N)
         m = np.einsum("hij,hnj->hni", rot, self.model.positions[idx])  # (H, N, 3)
         mt = np.einsum("hij,hnj->hni", rot, self.model.tangents[idx])
-        # Translation votes: scene descriptor - model descriptor, same height and tangent.
-        dxy = s[None, :, None, :2] - m[:, None, :, :2]  # (H, S, N, 2)
-        dz = np.abs(s[None, :, None, 2] - (m[:, None, :, 2] + z[:, None, None]))
-        cos = np.abs(np.einsum("sk,hnk->hsn", sub.tangents, mt))
-        ok = (dz < p.vote_height) & (cos > self._cos_gate) & (w[:, None, :] > 0)
+        # Translation votes: scene descriptor - model descriptor, same height and tangent
+        # (only the pairs that pass both tests are formed).
+        mz = np.where(w > 0, m[..., 2] + z[:, None], np.inf)  # (H, N)
+        hh, si, ni = np.nonzero(np.abs(s[None, :, None, 2] - mz[:, None, :]) < p.vote_height)
+        cos = np.abs(np.sum(sub.tangents[si] * mt[hh, ni], axis=1))
+        keep = cos > self._cos_gate
+        hh, si, ni = hh[keep], si[keep], ni[keep]
+        dxy = s[si, :2] - m[hh, ni, :2]  # (k, 2) candidate x, y of hypothesis hh
         lo = s[:, :2].min(0) - self.radius - 0.02
         nb = np.ceil((s[:, :2].max(0) + self.radius + 0.02 - lo) / p.vote_bin).astype(int)
         ij = np.floor((dxy - lo) / p.vote_bin).astype(int)
-        inside = ok & np.all((ij >= 0) & (ij < nb), axis=-1)
-        hh = np.broadcast_to(np.arange(h)[:, None, None], inside.shape)[inside]
-        flat = (hh * nb[0] + ij[inside][:, 0]) * nb[1] + ij[inside][:, 1]
+        inside = np.all((ij >= 0) & (ij < nb), axis=-1)
+        hh, dxy, ij = hh[inside], dxy[inside], ij[inside]
+        flat = (hh * nb[0] + ij[:, 0]) * nb[1] + ij[:, 1]
         hist = np.bincount(flat, minlength=h * nb[0] * nb[1]).reshape(h, -1)
         peak = np.argmax(hist, axis=1)
         pij = np.stack(np.unravel_index(peak, (nb[0], nb[1])), 1)
         centre = lo + (pij + 0.5) * p.vote_bin  # (H, 2)
-        near = inside & (np.linalg.norm(dxy - centre[:, None, None], axis=-1) < p.vote_bin)
-        cnt = near.sum(axis=(1, 2))
-        mean = np.einsum("hsn,hsnk->hk", near, dxy) / np.maximum(cnt, 1)[:, None]
-        xy = np.where(cnt[:, None] > 0, mean, centre)
+        near = np.linalg.norm(dxy - centre[hh], axis=-1) < p.vote_bin
+        cnt = np.bincount(hh[near], minlength=h)
+        tot = np.stack([np.bincount(hh[near], dxy[near, i], minlength=h) for i in (0, 1)], 1)
+        xy = np.where(cnt[:, None] > 0, tot / np.maximum(cnt, 1)[:, None], centre)
         # Translation ICP (x, y) and fs against the dense visible model of each hypothesis.
         self._sparse = False
-        fs = np.zeros(h)
         tr = np.c_[xy, z]
-        for k in range(h):
-            for g in (*p.coarse_gates, p.inlier_distance * 1.25):
-                sel, mi, _d = self._match(rot[k], tr[k], sub, g)
-                if g == p.inlier_distance * 1.25:
-                    fs[k] = sel.mean()
-                elif sel.sum() >= 3:
-                    m_w = self.model.positions[mi[sel]] @ rot[k].T + tr[k]
-                    tr[k, :2] += (s[sel, :2] - m_w[:, :2]).mean(axis=0)
+        for g in p.coarse_gates:
+            sel, mi = self._match_batch(rot, tr, sub, g)
+            m_w = np.einsum("hsj,hij->hsi", self.model.positions[mi], rot) + tr[:, None]
+            n_sel = sel.sum(1)
+            shift = np.einsum("hs,hsk->hk", sel, s[None, :, :2] - m_w[..., :2])
+            move = n_sel >= 3
+            tr[move, :2] += shift[move] / n_sel[move, None]
+        sel, _mi = self._match_batch(rot, tr, sub, p.inlier_distance * 1.25)
+        fs = sel.mean(axis=1)
         self._sparse = True
         gate = p.inlier_distance * 1.25
         mw = m + tr[:, None]
@@ -489,11 +564,11 @@ class PoseEstimator:
             dd = images.distances(mw.reshape(-1, 3)).reshape(h, -1, 2)
             g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2).mean(axis=2)
             score = score * (g * w).sum(1) / np.maximum(w.sum(1), 1)
-            top = set(np.argsort(-score)[: p.coarse_explained].tolist())
-            for k in range(h):  # the image edges explained: only for the likeliest ones
-                score[k] *= (
-                    images.explained(mw[k, w[k] > 0], p.coarse_sigma_px) if k in top else 0.0
-                )
+            # The image edges explained: only for the likeliest ones (the others score 0).
+            top = np.argsort(-score)[: p.coarse_explained]
+            fx = np.zeros(h)
+            fx[top] = images.explained_batch(mw[top], w[top] > 0, p.coarse_sigma_px)
+            score = score * fx
         return score, rot, tr
 
     def _expected_batch(self, mw: np.ndarray, mt: np.ndarray) -> np.ndarray:
@@ -583,37 +658,44 @@ class PoseEstimator:
             return None
         m = self.model.positions[mi[ok]] @ rot.T + tr
         u = self.model.tangents[mi[ok]] @ rot.T
-        proj = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
-        r = np.einsum("kij,kj->ki", proj, scene.positions[ok] - m)  # residual s - m, projected
+        e = scene.positions[ok] - m
+        r = e - np.sum(e * u, axis=1, keepdims=True) * u  # residual P (s - m), P = I - u u^T
         # d(m)/d(w, v) = [-skew(m - c), I]; residual = P (s - m) so d r = -P d m.
-        jac = np.concatenate([proj @ _skew(m - c), -proj], axis=2)
+        b6 = np.concatenate([_skew(m - c), -np.broadcast_to(np.eye(3), (len(m), 3, 3))], 2)
+        jac = b6 - u[:, :, None] * np.einsum("ki,kij->kj", u, b6)[:, None, :]  # P B (k, 3, 6)
         rn = np.linalg.norm(r, axis=1)
         hub = self.params.sigma_3d
         wts = np.where(rn < hub, 1.0, hub / np.maximum(rn, 1e-12)) / self.params.sigma_3d**2
-        a = np.einsum("k,kij,kil->jl", wts, jac, jac)
-        b = np.einsum("k,kij,ki->j", wts, jac, r)
+        jw = jac * wts[:, None, None]
+        a = jw.reshape(-1, 6).T @ jac.reshape(-1, 6)
+        b = jw.reshape(-1, 6).T @ r.reshape(-1)
         return a, b
 
     def _normal_2d(self, rot, tr, images: _Images, cap: float, c: np.ndarray):
+        """Normal equations of the 2-D chamfer residuals (distance-transform values of the
+        projected visible model, capped at `cap` px) in both images, same increment."""
         idx, _t = self._visible(self._view(rot, tr))
         m = self.model.positions[idx] @ rot.T + tr
         xr = images.rect(m)
-        dm = np.concatenate([_skew(m - c) * -1.0, np.broadcast_to(np.eye(3), (len(m), 3, 3))], 2)
-        dxr = np.einsum("ji,kjl->kil", images.rot, dm)  # d X_r = rot^T d m
+        fx, fy = images.K[0, 0], images.K[1, 1]
         a = np.zeros((6, 6))
         b = np.zeros(6)
         n = 0
         for cam in (0, 1):
-            uv, jp = images.project(xr, cam)
-            r = _bilinear(images.dt[cam], uv[:, 0], uv[:, 1])
-            gx = _bilinear(images.grad[cam][0], uv[:, 0], uv[:, 1])
-            gy = _bilinear(images.grad[cam][1], uv[:, 0], uv[:, 1])
-            ok = r < cap
-            g = np.stack([gx, gy], 1)[ok]
-            jac = np.einsum("ki,kij,kjl->kl", g, jp[ok], dxr[ok])  # (k, 6)
-            w = 1.0 / self.params.sigma_2d_px**2
-            a += w * jac.T @ jac
-            b += w * jac.T @ r[ok]
+            uv = images.pixels(xr, cam)
+            rg = _bilinear(images.dtg[cam], uv[:, 0], uv[:, 1])  # (n, 3): dt, d/du, d/dv
+            ok = rg[:, 0] < cap
+            r, gu, gv = rg[ok, 0], rg[ok, 1], rg[ok, 2]
+            x = xr[ok, 0] - (images.baseline if cam == 1 else 0.0)
+            y, z = xr[ok, 1], np.maximum(xr[ok, 2], 1e-6)
+            # dr/dX_r = g^T d(pixel)/d(X_r); in the world q = rot dr/dX_r^T (X_r = rot^T m).
+            gr = np.stack([gu * fx / z, gv * fy / z, -(gu * fx * x + gv * fy * y) / z**2], 1)
+            q = gr @ images.rot.T
+            # d m = -skew(m - c) w + v  =>  dr = q . ((m - c) x w)... = ((m - c) x q) . w + q . v
+            jac = np.concatenate([np.cross(m[ok] - c, q), q], 1)  # (k, 6)
+            wgt = 1.0 / self.params.sigma_2d_px**2
+            a += wgt * jac.T @ jac
+            b += wgt * jac.T @ r
             n += int(ok.sum())
         return a, b, n
 
@@ -625,18 +707,29 @@ class PoseEstimator:
             return rot, tr
         idx, _t = self._visible(self._view(rot, tr))
         c = self.model.positions[idx].mean(axis=0) @ rot.T + tr
-        best = (self._soft_edges(rot, tr, images), rot, tr)
-        for d in np.radians(
+        steps = np.radians(
             np.arange(-p.yaw_search_deg, p.yaw_search_deg + 1e-9, p.yaw_search_step_deg)
-        ):
-            if d == 0.0:
-                continue
-            rz = _rot_z(d)
-            r2, t2 = rz @ rot, rz @ (tr - c) + c
-            sc = self._soft_edges(r2, t2, images)
-            if sc > best[0]:
-                best = (sc, r2, t2)
-        return best[1], best[2]
+        )
+        steps = np.r_[0.0, steps[steps != 0.0]]  # the current pose first: it wins ties
+        rz = _rot_z(steps)
+        rots = rz @ rot
+        trs = np.einsum("kij,j->ki", rz, tr - c) + c
+        # Each candidate scores its own visible subset (the view can change as it turns).
+        d = np.einsum("kji,kj->ki", rots, self.rig - trs)
+        views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
+        sets = [self._visible(int(v))[0] for v in views]
+        n = max(len(i) for i in sets)
+        pad = np.zeros((len(steps), n), int)
+        valid = np.zeros((len(steps), n), bool)
+        for k, i in enumerate(sets):
+            pad[k, : len(i)], valid[k, : len(i)] = i, True
+        mw = np.einsum("kij,knj->kni", rots, self.model.positions[pad]) + trs[:, None]
+        dd = images.distances(mw.reshape(-1, 3)).reshape(len(steps), n, 2)
+        g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
+        fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
+        score = fwd * images.explained_batch(mw, valid, p.coarse_sigma_px)
+        k = int(np.argmax(score))
+        return rots[k], trs[k]
 
     def _refine(self, rot, tr, scene: Descriptors, images: _Images | None):
         p = self.params
