@@ -461,6 +461,26 @@ def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
     return h
 
 
+def symmetric_images(
+    positions: np.ndarray, quaternions: np.ndarray, symmetries
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each grasp (n, 3) / (n, 4) in the object frame with its images under the object's
+    symmetry group (k unit quaternions, identity included): (k n, 3) and (k n, 4).
+
+    A pose estimate of a symmetric object is defined only up to its symmetries (the estimator
+    may return the frame S F for the object in frame F), so a grasp g that worked in one
+    frame is the grasp S^-1 g in the other: the empirical density holds both.
+    """
+    from graspexp.se3 import quat_conj, quat_mul, quat_rotate
+
+    out_p, out_q = [], []
+    for s in symmetries:
+        inv = quat_conj(np.asarray(s, float))
+        out_p.append(quat_rotate(inv, positions))
+        out_q.append(quat_mul(inv, quaternions))
+    return np.concatenate(out_p), np.concatenate(out_q)
+
+
 def learn(
     obj: str,
     *,
@@ -499,11 +519,15 @@ def learn(
             f"{spec.log_path}: no successful grasp in {summary['trials']} trials: "
             "no empirical density can be built"
         )
-    empirical = GraspDensity.importance_weighted(
+    from graspexp.objects import load_object
+
+    positions, quaternions = symmetric_images(
         np.array([g["position"] for g in grasps]),
         np.array([g["quaternion"] for g in grasps]),
-        initial,
-        c=cfg.density.importance_c,
+        load_object(obj).symmetries,
+    )
+    empirical = GraspDensity.importance_weighted(
+        positions, quaternions, initial, c=cfg.density.importance_c
     )
     empirical_path = density_path(root, "empirical")
     empirical.save(empirical_path)

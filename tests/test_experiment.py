@@ -110,3 +110,25 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
         assert ks == list(range(len(ks)))
     assert summary["s"] == 30 and summary["trials"] == len(after)
     assert all(r["seed"] == trial_seed(3, r["worker"], r["worker_trial"]) for r in after)
+
+
+def test_symmetric_images_of_grasps():
+    import numpy as np
+
+    from graspexp.se3 import Pose, axis_angle_to_quat
+
+    half_turn_y = axis_angle_to_quat([0, 1, 0], np.pi)
+    identity = np.array([1.0, 0, 0, 0])
+    g = Pose(np.array([0.01, 0.05, 0.02]), axis_angle_to_quat([1, 0, 0], 0.3))
+    p, q = experiment.symmetric_images(
+        g.position[None], g.quaternion[None], (identity, half_turn_y)
+    )
+    assert p.shape == (2, 3) and q.shape == (2, 4)
+    np.testing.assert_allclose(p[0], g.position)
+    np.testing.assert_allclose(p[1], [-0.01, 0.05, -0.02], atol=1e-12)
+    # The image is the same world grasp seen from the symmetric frame: F g == (F S) g'.
+    frame = Pose(np.array([0.4, 0.1, 0.0]), axis_angle_to_quat([0, 0, 1], 0.7))
+    twin = frame @ Pose(np.zeros(3), half_turn_y)
+    a, b = frame @ g, twin @ Pose(p[1], q[1])
+    np.testing.assert_allclose(a.position, b.position, atol=1e-12)
+    assert abs(abs(np.dot(a.quaternion, b.quaternion)) - 1) < 1e-12
