@@ -236,6 +236,7 @@ class Kinematics:
         q_err = np.empty(4)
         err = np.empty(6)
         ep = er = np.inf
+        best, since = np.inf, 0
         for it in range(cfg.max_iterations):
             self._set(q)
             err[:3] = p_t - self.data.site_xpos[s]
@@ -249,6 +250,15 @@ class Kinematics:
             er = float(np.sqrt(err[3:] @ err[3:]))
             if ep < cfg.position_tolerance and er < cfg.rotation_tolerance:
                 return q, ep, er, it
+            # A seed that stops improving (stuck at a joint limit or a singular pose) is
+            # abandoned: 20 iterations without a 1% gain in the error.
+            total = ep + 0.1 * er
+            if total < 0.99 * best:
+                best, since = total, 0
+            else:
+                since += 1
+                if since >= 20:
+                    return q, ep, er, it
             mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, s)
             jac = np.vstack([self._jacp[:, dofs], self._jacr[:, dofs]])
             dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2, err)
