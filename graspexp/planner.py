@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco
@@ -149,6 +150,17 @@ class Planner:
         adr = m.jnt_qposadr[jnt]
         self.data.qpos[adr : adr + 3] = object_to_world.position
         self.data.qpos[adr + 3 : adr + 7] = object_to_world.quaternion
+
+    @contextmanager
+    def without_object(self):
+        """The planner's world without the object (robot, floor): the arm's region of reach,
+        as best-achievable grasps use it (paper §5.2)."""
+        saved = self._object_geom
+        self._object_geom = np.zeros_like(saved)
+        try:
+            yield self
+        finally:
+            self._object_geom = saved
 
     # -- validity --------------------------------------------------------------------------
 

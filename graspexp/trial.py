@@ -258,8 +258,10 @@ class GraspTrials:
 
     def sample_grasp(self, ctx: TrialContext) -> str:
         """A grasp from the density aligned with the estimate; in best-achievable mode the
-        first of `candidates` samples, in decreasing density order, that the arm can reach
-        (an IK solution for the pre-grasp and the straight approach)."""
+        first of `candidates` samples, in decreasing density order, that the arm can reach:
+        an IK solution for the pre-grasp and the straight approach, and a path to it in the
+        planner's world without the object (robot and floor). The plan state then checks it
+        against the object too (paper §5.2: grasps are submitted to the planner in order)."""
         est = self.estimate
         if self.mode != "best_achievable":
             p, q, v = self._grasp_candidates(1, ctx.rng)
@@ -273,7 +275,7 @@ class GraspTrials:
                 g = Pose(p[i], q[i])
                 gw = est @ g
                 approach = self._ik_approach(gw, ctx.rng)
-                if self.mode == "best_achievable" and approach is None:
+                if self.mode == "best_achievable" and not self._reachable(approach, ctx.rng):
                     continue
                 ctx.grasp_in_object, ctx.grasp_in_world = g, gw
                 ctx.density_value = float(v[i])
@@ -284,6 +286,13 @@ class GraspTrials:
         finally:
             ctx.timing["planning_s"] += time.perf_counter() - t
         return "none"
+
+    def _reachable(self, approach: np.ndarray | None, rng: np.random.Generator) -> bool:
+        if approach is None:
+            return False
+        with self.planner.without_object():
+            seed = int(rng.integers(2**31 - 1))
+            return self.planner.plan_grasp(self.scene.arm_q(), approach, seed=seed).ok
 
     def plan(self, ctx: TrialContext) -> str:
         """IK, then the planner: grasp and approach collision-free in the planner's world

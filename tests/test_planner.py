@@ -85,6 +85,17 @@ def test_collision_classes(model):
     assert p.collision(folded) == "self"
 
 
+def test_without_object_ignores_only_the_object(model):
+    p = Planner(model, floor_drop=0.0)
+    p.set_object_pose(Pose(np.array([0.4, 0.0, 0.4]), np.array([1.0, 0, 0, 0])))
+    down = FLAT.copy()
+    down[1] = 1.2
+    with p.without_object():
+        assert p.collision(FLAT) is None
+        assert p.collision(down) == "floor"
+    assert p.collision(FLAT) == "object"
+
+
 def test_lowered_floor_admits_shallow_penetration(model):
     strict = Planner(model, floor_drop=0.0)
     lenient = Planner(model, floor_drop=0.03)

@@ -34,10 +34,11 @@ def config():
     }
 
 
-def staged(tmp_path: Path, config: dict, grasp_position, quaternion=ACROSS_HANDLE, mode="initial"):
+def staged(tmp_path: Path, config: dict, grasp_position, quaternion=ACROSS_HANDLE, mode="initial",
+           weights=None):  # fmt: skip
     path = tmp_path / "density.npz"
     GraspDensity(
-        np.array([grasp_position]), np.asarray(quaternion)[None],
+        np.atleast_2d(grasp_position), np.atleast_2d(quaternion), weights,
         position_bandwidth=0.0005, orientation_bandwidth=math.radians(0.5),
     ).save(path)  # fmt: skip
     spec = RunSpec(object="pan", mode=mode, run_dir=tmp_path / "run", density_path=path, seed=0,
@@ -127,3 +128,17 @@ def test_a_real_trial_logs_reads_back_and_replays(tmp_path, config):
     printed = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True)
     paths = set(re.findall(r" - (/[^ ]+) - ", printed.stdout))
     assert {"/world/robot/link6", "/world/object/true/mesh", "/world/grasp", "/ft/force/z"} <= paths
+
+
+def test_best_achievable_skips_unreachable_modes(tmp_path, config):
+    # The heavier particle grasps the handle from under the floor; the lighter one from above.
+    from_below = quat_mul(ACROSS_HANDLE, axis_angle_to_quat([1, 0, 0], np.pi))
+    runner = staged(
+        tmp_path, config, [[0.0, 0.15, 0.019], [0.0, 0.15, 0.019]],
+        np.stack([from_below, ACROSS_HANDLE]), mode="best_achievable", weights=[10.0, 1.0],
+    )  # fmt: skip
+    rec, _ = run_one(runner)
+    assert (rec["outcome"], rec["reason"]) == ("s", "success")
+    assert rec["candidate_rank"] > 0  # the likelier grasps from below were passed over
+    top_down = rec["grasp_in_world"]
+    assert top_down.apply(np.array([0.0, 0.0, 1.0]))[2] < top_down.position[2]  # +z points down
