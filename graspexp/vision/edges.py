@@ -132,8 +132,11 @@ class Descriptors(NamedTuple):
             return cls(z["positions"], z["tangents"], z["colours"])
 
 
-def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """img (h, w) or (h, w, c) sampled at float coordinates (n,), clamped to the border."""
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float | None = None):
+    """img (h, w) or (h, w, c) sampled at float coordinates (n,), clamped to the border.
+
+    With `scale`, the gathered values are first converted to float32 and multiplied by it
+    (the same as sampling img.astype(float32) * scale, without converting the whole image)."""
     h, w = img.shape[:2]
     x = np.clip(x, 0.0, w - 1.001)
     y = np.clip(y, 0.0, h - 1.001)
@@ -144,26 +147,33 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     if img.ndim == 3:
         fx = fx[:, None]
         fy = fy[:, None]
-    a = img[y0, x0]
-    b = img[y0, x0 + 1]
-    c = img[y0 + 1, x0]
-    d = img[y0 + 1, x0 + 1]
+    flat = img.reshape(h * w, *img.shape[2:])
+    i = y0 * w + x0
+    a, b, c, d = flat[i], flat[i + 1], flat[i + w], flat[i + w + 1]
+    if scale is not None:
+        a, b, c, d = (v.astype(np.float32) * scale for v in (a, b, c, d))
     return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
 def _colour_gradient(image: np.ndarray, depth: int) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel, the Sobel gradient (gx, gy) of the colour channel where it is strongest (a
-    red object on a grey-green floor can have no contrast in grey)."""
-    gx = cv2.Sobel(image, depth, 1, 0, ksize=3)
-    gy = cv2.Sobel(image, depth, 0, 1, ksize=3)
-    m = cv2.magnitude(
-        gx.reshape(-1).astype(np.float32, copy=False), gy.reshape(-1).astype(np.float32, copy=False)
-    ).reshape(gx.shape)
-    m0, m1, m2 = m[..., 0], m[..., 1], m[..., 2]
+    red object on a grey-green floor can have no contrast in grey); ties go to the first
+    channel. Magnitudes are compared squared, exactly (int32 for CV_16S)."""
+    planes = cv2.split(image)
+    gx = [cv2.Sobel(c, depth, 1, 0, ksize=3) for c in planes]
+    gy = [cv2.Sobel(c, depth, 0, 1, ksize=3) for c in planes]
+    if depth == cv2.CV_16S:
+        sq = [
+            cv2.add(cv2.multiply(a, a, dtype=cv2.CV_32S), cv2.multiply(b, b, dtype=cv2.CV_32S))
+            for a, b in zip(gx, gy, strict=True)
+        ]
+    else:
+        sq = [a * a + b * b for a, b in zip(gx, gy, strict=True)]
+    m0, m1, m2 = sq
     c1 = (m1 > m0) & (m1 >= m2)
     c2 = (m2 > m0) & (m2 > m1)
-    ox = np.where(c2, gx[..., 2], np.where(c1, gx[..., 1], gx[..., 0]))
-    oy = np.where(c2, gy[..., 2], np.where(c1, gy[..., 1], gy[..., 0]))
+    ox = np.where(c2, gx[2], np.where(c1, gx[1], gx[0]))
+    oy = np.where(c2, gy[2], np.where(c1, gy[1], gy[0]))
     return ox, oy
 
 
@@ -216,10 +226,9 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     delta = np.clip(delta, -0.75, 0.75)
     # The edge line n . (q - (p + delta n)) = 0 crosses row y at x = px + delta / nx.
     x_sub = xf + delta / nx
-    rgb = image.astype(np.float32) * (1.0 / 255.0)
     k = params.colour_offset_px
-    c_plus = _bilinear(rgb, xf + k * nx, yf + k * ny)
-    c_minus = _bilinear(rgb, xf - k * nx, yf - k * ny)
+    c_plus = _bilinear(image, xf + k * nx, yf + k * ny, 1.0 / 255.0)
+    c_minus = _bilinear(image, xf - k * nx, yf - k * ny, 1.0 / 255.0)
     return Edges2D(
         x_sub, ys.astype(np.int32), np.stack([nx, ny], 1), np.stack([c_plus, c_minus], 1)
     )

@@ -63,6 +63,7 @@ class PoseParams:
     coarse_yaw_offsets_deg: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
     batched: bool = True
     coarse_points: int = 100
+    coarse_candidates: int = 48  # hypotheses (best by fs after the translation ICP) scored in 2-D
     fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)
     joint_caps_px: tuple[float, ...] = (6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 2.0)
     max_tangent_deg: float = 35.0
@@ -506,10 +507,9 @@ class PoseEstimator:
         # Translation votes: scene descriptor - model descriptor, same height and tangent
         # (only the pairs that pass both tests are formed).
         mz = np.where(w > 0, m[..., 2] + z[:, None], np.inf)  # (H, N)
-        hh, si, ni = np.nonzero(np.abs(s[None, :, None, 2] - mz[:, None, :]) < p.vote_height)
-        cos = np.abs(np.sum(sub.tangents[si] * mt[hh, ni], axis=1))
-        keep = cos > self._cos_gate
-        hh, si, ni = hh[keep], si[keep], ni[keep]
+        pair = np.abs(s[None, :, None, 2] - mz[:, None, :]) < p.vote_height  # (H, S, N)
+        pair &= np.abs(np.matmul(mt, sub.tangents.T)).transpose(0, 2, 1) > self._cos_gate
+        hh, si, ni = np.nonzero(pair)
         dxy = s[si, :2] - m[hh, ni, :2]  # (k, 2) candidate x, y of hypothesis hh
         lo = s[:, :2].min(0) - self.radius - 0.02
         nb = np.ceil((s[:, :2].max(0) + self.radius + 0.02 - lo) / p.vote_bin).astype(int)
@@ -538,6 +538,11 @@ class PoseEstimator:
         sel, _mi = self._match_batch(rot, tr, sub, p.inlier_distance * 1.25)
         fs = sel.mean(axis=1)
         self._sparse = True
+        # Only the `coarse_candidates` best by fs go on to the 2-D scores (the others score 0).
+        cand = np.argsort(-fs, kind="stable")[: p.coarse_candidates]
+        rot_all, tr_all = rot.copy(), tr.copy()
+        rot, tr, m, mt, w, fs = rot[cand], tr[cand], m[cand], mt[cand], w[cand], fs[cand]
+        h = len(cand)
         gate = p.inlier_distance * 1.25
         mw = m + tr[:, None]
         if images is not None and p.coarse_yaw_offsets_deg:
@@ -569,7 +574,9 @@ class PoseEstimator:
             fx = np.zeros(h)
             fx[top] = images.explained_batch(mw[top], w[top] > 0, p.coarse_sigma_px)
             score = score * fx
-        return score, rot, tr
+        score_all = np.zeros(len(rot_all))
+        score_all[cand], rot_all[cand], tr_all[cand] = score, rot, tr
+        return score_all, rot_all, tr_all
 
     def _expected_batch(self, mw: np.ndarray, mt: np.ndarray) -> np.ndarray:
         """(H, N) bool: world points mw (H, N, 3) with tangents mt whose image direction is at
