@@ -230,9 +230,13 @@ class GraspTrials:
         """Park the arm out of view, take a stereo pair, estimate the object's pose."""
         self._do(ctx, self.robot.park)
         t = time.perf_counter()
-        est = self.perception.estimate(self.scene.data, ctx.rng)
+        view, _ = self.perception.look(self.scene.data)
+        est = self.perception.estimate_view(view, ctx.rng)
         ctx.timing["perception_s"] += time.perf_counter() - t
         now = float(self.scene.data.time) - ctx.t0
+        if self.cfg.log.images:
+            ctx.tlog.image(now, "stereo_left", view.left)
+            ctx.tlog.image(now, "stereo_right", view.right)
         if not est.ok:
             ctx.events["perception"] = {"reason": est.reason}
             self.estimate = None

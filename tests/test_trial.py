@@ -142,3 +142,18 @@ def test_best_achievable_skips_unreachable_modes(tmp_path, config):
     assert rec["candidate_rank"] > 0  # the likelier grasps from below were passed over
     top_down = rec["grasp_in_world"]
     assert top_down.apply(np.array([0.0, 0.0, 1.0]))[2] < top_down.position[2]  # +z points down
+
+
+def test_estimate_pose_from_the_cameras_logs_the_stereo_pair(tmp_path, config):
+    cfg = {**config, "experiment": {**config["experiment"], "log": {"sample_period_s": 0.04,
+                                                                     "images": True}}}  # fmt: skip
+    runner = staged(tmp_path, cfg, [0.0, 0.15, 0.019])
+    true = runner.estimate
+    runner.estimate, runner.start = None, "estimate_pose"
+    rec, tlog = run_one(runner)
+    assert rec["path"][:2] == ["estimate_pose", "sample_grasp"]
+    est = rec["object_to_world_estimated"]
+    assert np.linalg.norm(est.position - true.position) < 0.005
+    images = [m for m in tlog.messages if m[0].startswith("/camera/")]
+    assert {m[0] for m in images} == {"/camera/stereo_left/image", "/camera/stereo_right/image"}
+    assert rec["timing"]["perception_s"] > 0
