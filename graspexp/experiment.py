@@ -23,6 +23,7 @@ import multiprocessing as mp
 import os
 import sys
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -154,22 +155,24 @@ def _load_factory(name: str) -> Callable[[RunSpec, int], TrialRunner]:
 def _run_chain(spec: RunSpec, w: int, st: ChainState, emit: Callable[[TrialLog, dict], None]):
     """Run worker w's trials until its share of the quota is met."""
     runner = None
-    while not _chain_done(spec, w, st):
-        if runner is None:
-            runner = _load_factory(spec.runner)(spec, w)
-        seed = trial_seed(spec.seed, w, st.trials)
-        tlog = TrialLog(trial=0)
-        t0 = time.perf_counter()
-        record = dict(runner.run(tlog, seed))
-        record.setdefault("wall_s", time.perf_counter() - t0)
-        record.update(mode=spec.mode, seed=seed, worker=w, worker_trial=st.trials)
-        emit(tlog, record)
-        st.add(record)
+    try:
+        while not _chain_done(spec, w, st):
+            if runner is None:
+                runner = _load_factory(spec.runner)(spec, w)
+            seed = trial_seed(spec.seed, w, st.trials)
+            tlog = TrialLog(trial=0)
+            t0 = time.perf_counter()
+            record = dict(runner.run(tlog, seed))
+            record.setdefault("wall_s", time.perf_counter() - t0)
+            record.update(mode=spec.mode, seed=seed, worker=w, worker_trial=st.trials)
+            emit(tlog, record)
+            st.add(record)
+    finally:
+        if runner is not None and hasattr(runner, "shutdown"):
+            runner.shutdown()  # frees the renderer's GL context and the scene
 
 
 def _worker_main(spec: RunSpec, w: int, st: ChainState, queue, parent: int) -> None:
-    import os
-
     def emit(tlog: TrialLog, record: dict) -> None:
         if os.getppid() != parent:  # the main process died (killed): nobody logs our trials
             os._exit(1)
@@ -180,8 +183,6 @@ def _worker_main(spec: RunSpec, w: int, st: ChainState, queue, parent: int) -> N
         queue.put(("done", w, None, None))
     except BaseException as exc:  # report to the main process, which stops the run
         kind = "user_error" if isinstance(exc, GraspexpError) else "crash"
-        import traceback
-
         queue.put((kind, w, None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
 

@@ -162,6 +162,8 @@ class GraspTrials:
 
     def shutdown(self) -> None:
         """Free the renderer and the scene."""
+        if self._perception is not None:
+            self._perception.close()
         self.scene.close()
 
     # -- helpers ------------------------------------------------------------------------------
