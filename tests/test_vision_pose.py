@@ -111,3 +111,38 @@ def test_summary_counts_failures_and_percentiles():
     assert s["median_position_error_mm"] == pytest.approx(5.5)
     assert s["p90_rotation_error_deg"] == pytest.approx(8.6)
     assert s["wrong_5mm_3deg"] == 7
+
+
+@pytest.mark.parametrize("with_images", [True, False])
+def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images):
+    """The kept hypotheses refined and scored together end where each refined alone ends."""
+    _obj, scene, robot, perception = setup
+    est = perception.estimator
+    _rest(scene, robot, est.vm.stable[0][0], 1.0, np.array([0.45, 0.03]))
+    view, _t = perception.look()
+    near, images = est._prepare(view.descriptors, view.edges, np.random.default_rng(0))
+    images = images if with_images else None
+    kept = est._coarse(near, images)
+    # Pushed off their coarse poses so that the steps move them (and some lose their matches).
+    rng = np.random.default_rng(1)
+    rots = np.stack([se3.quat_to_matrix(se3.random_quaternions(1, rng)[0]) @ r for r, _ in kept])
+    rots[: len(kept) // 2] = [r for r, _ in kept[: len(kept) // 2]]
+    trs = np.stack([t for _, t in kept]) + rng.normal(0.0, 0.004, (len(kept), 3))
+    rb, tb = est._refine_batch(rots, trs, near, images)
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(near.positions)
+    inl, fs, fm, fe, score = est._final_scores(rb, tb, near, tree, images)
+    for k in range(len(kept)):
+        r1, t1 = est._refine(rots[k], trs[k], near, images)
+        np.testing.assert_allclose(rb[k], r1, atol=1e-9)
+        np.testing.assert_allclose(tb[k], t1, atol=1e-9)
+        inl1, fs1, fm1 = est._score3d(r1, t1, near, tree)
+        assert (inl[k], fs[k], fm[k]) == (inl1.sum(), pytest.approx(fs1), pytest.approx(fm1))
+        fe1 = 1.0
+        if images is not None:
+            idx = est.visible_descriptors(se3.Pose(t1, se3.matrix_to_quat(r1))).positions
+            d = images.distances(idx @ r1.T + t1)
+            fe1 = np.mean(np.all(d <= est.params.edge_tolerance_px, axis=1))
+        assert fe[k] == pytest.approx(fe1)
+    assert np.all((score >= 0) & (score <= fs * fm * fe + 1e-12)) and score[0] > 0

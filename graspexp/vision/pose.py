@@ -300,6 +300,7 @@ class PoseEstimator:
         self._model_tree = cKDTree(self.model.positions)
         few = vm.visible.sum(axis=0) < 3  # views that see almost nothing use the whole model
         self._vis_dense = vm.visible | few[None, :]
+        self._centroids: dict[int, np.ndarray] = {}
 
     # -- the model seen from a pose ----------------------------------------------------------
 
@@ -766,7 +767,184 @@ class PoseEstimator:
             tr = dr @ (tr - c) + c + delta[3:]
         return rot, tr
 
+    # -- batched refinement (the same steps for all kept hypotheses at once) ----------------
+
+    def _views(self, rot: np.ndarray, tr: np.ndarray) -> np.ndarray:
+        """Acquisition view (H,) nearest to the rig's direction, for H poses (H, 3, 3), (H, 3)."""
+        d = np.einsum("hji,hj->hi", rot, self.rig - tr)
+        return self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
+
+    def _visible_padded(self, views: np.ndarray):
+        """Dense visible model of each view in views (H,): indices (H, N) padded with 0,
+        validity (H, N) and each set's centroid (H, 3) in the object frame."""
+        sets = [self._visible(int(v))[0] for v in views]
+        n = max(len(i) for i in sets)
+        pad = np.zeros((len(sets), n), int)
+        valid = np.zeros((len(sets), n), bool)
+        for k, i in enumerate(sets):
+            pad[k, : len(i)], valid[k, : len(i)] = i, True
+        cen = np.stack([self._centroid(int(v)) for v in views])
+        return pad, valid, cen
+
+    def _centroid(self, view: int) -> np.ndarray:
+        """Centroid (3,) (object frame) of the dense visible model of view `view`."""
+        hit = self._centroids.get(view)
+        if hit is None:
+            hit = self._centroids[view] = self.model.positions[self._visible(view)[0]].mean(0)
+        return hit
+
+    def _yaw_search_batch(self, rot: np.ndarray, tr: np.ndarray, images: _Images | None):
+        """`_yaw_search` of H poses at once (rot (H, 3, 3), tr (H, 3))."""
+        p = self.params
+        if images is None:
+            return rot, tr
+        h = len(rot)
+        _idx, _valid, cen = self._visible_padded(self._views(rot, tr))
+        c = np.einsum("hij,hj->hi", rot, cen) + tr
+        steps = np.radians(
+            np.arange(-p.yaw_search_deg, p.yaw_search_deg + 1e-9, p.yaw_search_step_deg)
+        )
+        steps = np.r_[0.0, steps[steps != 0.0]]  # the current pose first: it wins ties
+        k = len(steps)
+        rz = _rot_z(steps)
+        rots = np.matmul(rz[None], rot[:, None]).reshape(h * k, 3, 3)
+        trs = (np.einsum("kij,hj->hki", rz, tr - c) + c[:, None]).reshape(h * k, 3)
+        pad, valid, _cen = self._visible_padded(self._views(rots, trs))
+        mw = np.einsum("kij,knj->kni", rots, self.model.positions[pad]) + trs[:, None]
+        dd = images.distances(mw.reshape(-1, 3)).reshape(h * k, -1, 2)
+        g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
+        fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
+        score = (fwd * images.explained_batch(mw, valid, p.coarse_sigma_px)).reshape(h, k)
+        best = np.arange(h) * k + np.argmax(score, axis=1)
+        return rots[best], trs[best]
+
+    def _normal_3d_batch(self, rot, tr, scene: Descriptors, gate: float, c: np.ndarray):
+        """`_normal_3d` of H poses: normal equations (H, 6, 6), (H, 6); zero for a pose with
+        fewer than 6 matches, which `has` (H,) marks False."""
+        sel, mi = self._match_batch(rot, tr, scene, gate)
+        has = sel.sum(1) >= 6
+        m = np.einsum("hij,hsj->hsi", rot, self.model.positions[mi]) + tr[:, None]
+        u = np.einsum("hij,hsj->hsi", rot, self.model.tangents[mi])
+        e = scene.positions[None] - m
+        r = e - np.sum(e * u, axis=-1, keepdims=True) * u
+        # P B with B = [skew(m - c), -I], P = I - u u^T: u^T skew(d) = (u x d)^T.
+        d = m - c[:, None]
+        jac = np.empty((*m.shape[:2], 3, 6))
+        jac[..., :3] = _skew(d) - u[..., :, None] * np.cross(u, d)[..., None, :]
+        jac[..., 3:] = u[..., :, None] * u[..., None, :] - np.eye(3)
+        rn = np.linalg.norm(r, axis=-1)
+        hub = self.params.sigma_3d
+        wts = np.where(rn < hub, 1.0, hub / np.maximum(rn, 1e-12)) / self.params.sigma_3d**2
+        wts = wts * (sel & has[:, None])
+        jw = (jac * wts[..., None, None]).reshape(len(rot), -1, 6)
+        jf = jac.reshape(len(rot), -1, 6)
+        a = np.matmul(jw.transpose(0, 2, 1), jf)
+        b = np.matmul(jw.transpose(0, 2, 1), r.reshape(len(rot), -1, 1))[..., 0]
+        return a, b, has
+
+    def _normal_2d_batch(self, rot, tr, images: _Images, cap: float, c: np.ndarray, vis):
+        """`_normal_2d` of H poses, whose dense visible models are vis = (indices (H, N),
+        validity (H, N)): normal equations (H, 6, 6), (H, 6)."""
+        pad, valid = vis
+        h, n = pad.shape
+        m = (np.einsum("hij,hnj->hni", rot, self.model.positions[pad]) + tr[:, None]).reshape(-1, 3)
+        xr = images.rect(m)
+        dm = m - np.repeat(c, n, axis=0)
+        fx, fy = images.K[0, 0], images.K[1, 1]
+        wgt = 1.0 / self.params.sigma_2d_px**2
+        a = np.zeros((h, 6, 6))
+        b = np.zeros((h, 6))
+        for cam in (0, 1):
+            uv = images.pixels(xr, cam)
+            rg = _bilinear(images.dtg[cam], uv[:, 0], uv[:, 1])  # (H N, 3): dt, d/du, d/dv
+            ok = (rg[:, 0] < cap) & valid.reshape(-1)
+            r, gu, gv = rg[:, 0] * ok, rg[:, 1] * ok, rg[:, 2] * ok
+            x = xr[:, 0] - (images.baseline if cam == 1 else 0.0)
+            y, z = xr[:, 1], np.maximum(xr[:, 2], 1e-6)
+            gr = np.stack([gu * fx / z, gv * fy / z, -(gu * fx * x + gv * fy * y) / z**2], 1)
+            q = gr @ images.rot.T
+            jac = np.concatenate([np.cross(dm, q), q], 1).reshape(h, n, 6)
+            jt = jac.transpose(0, 2, 1)
+            a += wgt * np.matmul(jt, jac)
+            b += wgt * np.matmul(jt, r.reshape(h, n, 1))[..., 0]
+        return a, b
+
+    def _refine_batch(self, rot: np.ndarray, tr: np.ndarray, scene: Descriptors, images):
+        """`_refine` of H hypotheses at once (rot (H, 3, 3), tr (H, 3)): the same yaw search
+        and Gauss-Newton steps, each one batched call for all of them."""
+        p = self.params
+        rot, tr = self._yaw_search_batch(rot, tr, images)
+        rot, tr = rot.copy(), tr.copy()
+        if images is None:
+            steps = [(g, None) for g in p.fine_gates]
+        else:
+            gates = list(p.fine_gates) + [p.fine_gates[-1]] * len(p.joint_caps_px)
+            steps = list(zip(gates, p.joint_caps_px, strict=False))
+        active = np.ones(len(rot), bool)
+        for gate, cap in steps:
+            pad, valid, cen = self._visible_padded(self._views(rot, tr))
+            c = np.einsum("hij,hj->hi", rot, cen) + tr
+            a = np.broadcast_to(
+                1e-6 * np.diag([1.0, 1.0, 1.0, 1e2, 1e2, 1e2]) * 1e4, (len(rot), 6, 6)
+            )
+            a3, b3, has = self._normal_3d_batch(rot, tr, scene, gate, c)
+            a, b = a + a3, b3
+            if cap is not None:
+                a2, b2 = self._normal_2d_batch(rot, tr, images, cap, c, (pad, valid))
+                a, b = a + a2, b + b2
+            else:
+                active &= has  # nothing to fit: that hypothesis stops (as `_refine` does)
+            if not active.any():
+                break
+            delta = -np.linalg.solve(a, b[..., None])[..., 0]
+            for k in np.flatnonzero(active):
+                dr = _exp_so3(delta[k, :3])
+                rot[k] = dr @ rot[k]
+                tr[k] = dr @ (tr[k] - c[k]) + c[k] + delta[k, 3:]
+        return rot, tr
+
+    def _final_scores(self, rot, tr, scene: Descriptors, scene_tree: cKDTree, images):
+        """Per refined pose (rot (H, 3, 3), tr (H, 3)): inlier counts (H,), fs, fm, fe and the
+        score fs fm fe fx, as the single-pose `_score3d` and 2-D edge tests give them."""
+        p = self.params
+        gate = p.inlier_distance * 1.25
+        sel, _mi = self._match_batch(rot, tr, scene, gate)
+        fs = sel.mean(axis=1)
+        pad, valid, _cen = self._visible_padded(self._views(rot, tr))
+        mw = np.einsum("hij,hnj->hni", rot, self.model.positions[pad]) + tr[:, None]
+        mt = np.einsum("hij,hnj->hni", rot, self.model.tangents[pad])
+        exp = self._expected_batch(mw, mt) & valid
+        dist, _ = scene_tree.query(mw[exp], distance_upper_bound=gate)
+        found = np.zeros(exp.shape, bool)
+        found[exp] = np.isfinite(dist)
+        fm = found.sum(1) / np.maximum(exp.sum(1), 1)
+        fe = fx = np.ones(len(rot))
+        if images is not None:
+            dd = images.distances(mw.reshape(-1, 3)).reshape(*valid.shape, 2)
+            on = np.all(dd <= p.edge_tolerance_px, axis=2) & valid
+            fe = on.sum(1) / valid.sum(1)
+            fx = images.explained_batch(mw, valid, p.edge_tolerance_px)
+        return sel.sum(1), fs, fm, fe, fs * fm * fe * fx
+
     # -- the estimate ------------------------------------------------------------------------
+
+    def _prepare(self, scene: Descriptors, edges: StereoEdges | None, rng: np.random.Generator):
+        """The scene descriptors near the object (at most `max_scene`, drawn with rng) and the
+        2-D edge images with the object's region; None when too few descriptors remain."""
+        p = self.params
+        sc = self._scene(scene)
+        if len(sc) < p.min_scene:
+            return None
+        near = self._cluster(sc)
+        if len(near) < p.min_scene:
+            return None
+        if len(near) > p.max_scene:
+            near = near.select(np.sort(rng.choice(len(near), p.max_scene, replace=False)))
+        images = None
+        if edges is not None:
+            images = _Images(self.stereo, edges)
+            images.set_region(near.positions, p.region_px)
+        return near, images
 
     def estimate(
         self,
@@ -777,42 +955,42 @@ class PoseEstimator:
         """object_to_world from the scene descriptors (world frame) of one stereo view and,
         when given, the 2-D edges of its rectified pair."""
         p = self.params
-        rng = rng or np.random.default_rng(0)
-        sc = self._scene(scene)
-        fail = PoseEstimate(False, None, 0, 0.0, 0.0, 0.0, np.inf, 0.0, "object not visible")
-        if len(sc) < p.min_scene:
-            return fail
-        near = self._cluster(sc)
-        if len(near) < p.min_scene:
-            return fail
-        if len(near) > p.max_scene:
-            near = near.select(np.sort(rng.choice(len(near), p.max_scene, replace=False)))
-        images = None
-        if edges is not None:
-            images = _Images(self.stereo, edges)
-            images.set_region(near.positions, p.region_px)
+        prepared = self._prepare(scene, edges, rng or np.random.default_rng(0))
+        if prepared is None:
+            return PoseEstimate(False, None, 0, 0.0, 0.0, 0.0, np.inf, 0.0, "object not visible")
+        near, images = prepared
         near_tree = cKDTree(near.positions)
-        best = None
-        for rot, tr in self._coarse(near, images):
-            rot, tr = self._refine(rot, tr, near, images)
-            inl, fs, fm = self._score3d(rot, tr, near, near_tree)
-            fe = fx = 1.0
-            if images is not None:
-                idx, _t = self._visible(self._view(rot, tr))
-                dist = images.distances(self.model.positions[idx] @ rot.T + tr)
-                fe = float(np.mean(np.all(dist <= p.edge_tolerance_px, axis=1)))
-                fx = images.explained(self.model.positions[idx] @ rot.T + tr, p.edge_tolerance_px)
-            score = fs * fm * fe * fx
-            if best is None or score > best[0]:
-                best = (score, rot, tr, inl, fs, fm, fe)
-        score, rot, tr, inl, fs, fm, fe = best
+        kept = self._coarse(near, images)
+        if p.batched:
+            rots, trs = self._refine_batch(
+                np.stack([r for r, _ in kept]), np.stack([t for _, t in kept]), near, images
+            )
+            ninls, fss, fms, fes, scores = self._final_scores(rots, trs, near, near_tree, images)
+            k = int(np.argmax(scores))
+            score, rot, tr, fs, fm, fe = scores[k], rots[k], trs[k], fss[k], fms[k], fes[k]
+            ninl = int(ninls[k])
+        else:
+            best = None
+            for rot, tr in kept:
+                rot, tr = self._refine(rot, tr, near, images)
+                inl, fs, fm = self._score3d(rot, tr, near, near_tree)
+                fe = fx = 1.0
+                if images is not None:
+                    idx, _t = self._visible(self._view(rot, tr))
+                    mw = self.model.positions[idx] @ rot.T + tr
+                    dist = images.distances(mw)
+                    fe = float(np.mean(np.all(dist <= p.edge_tolerance_px, axis=1)))
+                    fx = images.explained(mw, p.edge_tolerance_px)
+                score = fs * fm * fe * fx
+                if best is None or score > best[0]:
+                    best = (score, rot, tr, int(inl.sum()), fs, fm, fe)
+            score, rot, tr, ninl, fs, fm, fe = best
         ok, mi, _d = self._match(rot, tr, near, p.inlier_distance)
         m = self.model.positions[mi[ok]] @ rot.T + tr
         u = self.model.tangents[mi[ok]] @ rot.T
         r = near.positions[ok] - m
         r = r - np.sum(r * u, axis=1, keepdims=True) * u
         rms = float(np.sqrt(np.mean(np.sum(r * r, axis=1)))) if ok.any() else np.inf
-        ninl = int(inl.sum())
         pose = se3.Pose(tr.copy(), se3.matrix_to_quat(rot))
         reason = ""
         if ninl < p.min_inliers:
