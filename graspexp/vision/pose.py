@@ -122,6 +122,11 @@ def _rot_z(a: np.ndarray) -> np.ndarray:
     return r
 
 
+def _turn(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors v (H, N, 3) turned by their rotations rot (H, 3, 3): rot[h] @ v[h, n]."""
+    return np.matmul(v, rot.transpose(0, 2, 1))
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     z = np.zeros(v.shape[:-1])
     return np.stack(
@@ -476,8 +481,8 @@ class PoseEstimator:
         h = len(rot)
         d = np.einsum("hji,hj->hi", rot, self.rig - tr)
         views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
-        local = np.einsum("hsj,hji->hsi", scene.positions[None] - tr[:, None], rot)  # (H, S, 3)
-        tl = np.einsum("sj,hji->hsi", scene.tangents, rot)
+        local = np.matmul(scene.positions[None] - tr[:, None], rot)  # (H, S, 3)
+        tl = np.matmul(scene.tangents[None], rot)
         ns = len(scene)
         dist, mi = self._nearest_visible(local.reshape(-1, 3), np.repeat(views, ns), gate)
         mi = mi.reshape(h, ns)
@@ -503,8 +508,8 @@ class PoseEstimator:
         pad = [self._padded(int(v)) for v in views]
         idx = np.stack([a for a, _ in pad])
         w = np.stack([b for _, b in pad])  # (H, N)
-        m = np.einsum("hij,hnj->hni", rot, self.model.positions[idx])  # (H, N, 3)
-        mt = np.einsum("hij,hnj->hni", rot, self.model.tangents[idx])
+        m = _turn(rot, self.model.positions[idx])  # (H, N, 3)
+        mt = _turn(rot, self.model.tangents[idx])
         # Translation votes: scene descriptor - model descriptor, same height and tangent
         # (only the pairs that pass both tests are formed).
         mz = np.where(w > 0, m[..., 2] + z[:, None], np.inf)  # (H, N)
@@ -531,7 +536,7 @@ class PoseEstimator:
         tr = np.c_[xy, z]
         for g in p.coarse_gates:
             sel, mi = self._match_batch(rot, tr, sub, g)
-            m_w = np.einsum("hsj,hij->hsi", self.model.positions[mi], rot) + tr[:, None]
+            m_w = _turn(rot, self.model.positions[mi]) + tr[:, None]
             n_sel = sel.sum(1)
             shift = np.einsum("hs,hsk->hk", sel, s[None, :, :2] - m_w[..., :2])
             move = n_sel >= 3
@@ -551,7 +556,10 @@ class PoseEstimator:
             c = np.einsum("hn,hnk->hk", w, mw) / np.maximum(w.sum(1), 1)[:, None]
             offs = np.radians(np.asarray(p.coarse_yaw_offsets_deg, float))
             rz = _rot_z(offs)  # (O, 3, 3)
-            moved = np.einsum("oij,hnj->ohni", rz, mw - c[:, None]) + c[None, :, None]
+            moved = (
+                np.matmul((mw - c[:, None])[None], rz.transpose(0, 2, 1)[:, None])
+                + c[None, :, None]
+            )
             dd = images.distances(moved.reshape(-1, 3)).reshape(len(offs), h, -1, 2)
             g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2).mean(axis=3)
             best = np.argmax((g * w[None]).sum(2), axis=0)  # (H,)
@@ -559,7 +567,7 @@ class PoseEstimator:
             rot = rzb @ rot
             tr = np.einsum("hij,hj->hi", rzb, tr - c) + c
             mw = moved[best, np.arange(h)]
-            mt = np.einsum("hij,hnj->hni", rzb, mt)
+            mt = _turn(rzb, mt)
         # fm: expected model descriptors (not along the rows) with a scene descriptor near.
         exp = self._expected_batch(mw, mt) & (w > 0)
         dist, _ = scene_tree.query(mw.reshape(-1, 3), distance_upper_bound=gate)
@@ -731,7 +739,7 @@ class PoseEstimator:
         valid = np.zeros((len(steps), n), bool)
         for k, i in enumerate(sets):
             pad[k, : len(i)], valid[k, : len(i)] = i, True
-        mw = np.einsum("kij,knj->kni", rots, self.model.positions[pad]) + trs[:, None]
+        mw = _turn(rots, self.model.positions[pad]) + trs[:, None]
         dd = images.distances(mw.reshape(-1, 3)).reshape(len(steps), n, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
         fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
@@ -810,7 +818,7 @@ class PoseEstimator:
         rots = np.matmul(rz[None], rot[:, None]).reshape(h * k, 3, 3)
         trs = (np.einsum("kij,hj->hki", rz, tr - c) + c[:, None]).reshape(h * k, 3)
         pad, valid, _cen = self._visible_padded(self._views(rots, trs))
-        mw = np.einsum("kij,knj->kni", rots, self.model.positions[pad]) + trs[:, None]
+        mw = _turn(rots, self.model.positions[pad]) + trs[:, None]
         dd = images.distances(mw.reshape(-1, 3)).reshape(h * k, -1, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
         fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
@@ -823,8 +831,8 @@ class PoseEstimator:
         fewer than 6 matches, which `has` (H,) marks False."""
         sel, mi = self._match_batch(rot, tr, scene, gate)
         has = sel.sum(1) >= 6
-        m = np.einsum("hij,hsj->hsi", rot, self.model.positions[mi]) + tr[:, None]
-        u = np.einsum("hij,hsj->hsi", rot, self.model.tangents[mi])
+        m = _turn(rot, self.model.positions[mi]) + tr[:, None]
+        u = _turn(rot, self.model.tangents[mi])
         e = scene.positions[None] - m
         r = e - np.sum(e * u, axis=-1, keepdims=True) * u
         # P B with B = [skew(m - c), -I], P = I - u u^T: u^T skew(d) = (u x d)^T.
@@ -847,7 +855,7 @@ class PoseEstimator:
         validity (H, N)): normal equations (H, 6, 6), (H, 6)."""
         pad, valid = vis
         h, n = pad.shape
-        m = (np.einsum("hij,hnj->hni", rot, self.model.positions[pad]) + tr[:, None]).reshape(-1, 3)
+        m = (_turn(rot, self.model.positions[pad]) + tr[:, None]).reshape(-1, 3)
         xr = images.rect(m)
         dm = m - np.repeat(c, n, axis=0)
         fx, fy = images.K[0, 0], images.K[1, 1]
@@ -911,8 +919,8 @@ class PoseEstimator:
         sel, _mi = self._match_batch(rot, tr, scene, gate)
         fs = sel.mean(axis=1)
         pad, valid, _cen = self._visible_padded(self._views(rot, tr))
-        mw = np.einsum("hij,hnj->hni", rot, self.model.positions[pad]) + tr[:, None]
-        mt = np.einsum("hij,hnj->hni", rot, self.model.tangents[pad])
+        mw = _turn(rot, self.model.positions[pad]) + tr[:, None]
+        mt = _turn(rot, self.model.tangents[pad])
         exp = self._expected_batch(mw, mt) & valid
         dist, _ = scene_tree.query(mw[exp], distance_upper_bound=gate)
         found = np.zeros(exp.shape, bool)
