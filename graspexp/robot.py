@@ -455,7 +455,7 @@ class Robot:
         gaps = np.broadcast_to(np.asarray(gap, dtype=float), (n,))
         period = steps * self.dt
         dec = max(1, round(self.platform.motion.sample_period / period))
-        k = (n + dec - 1) // dec
+        k = (n + dec - 1) // dec + 1  # every dec-th row, and the row of a collision
         t_log = np.empty(k)
         q_log = np.empty((k, 6))
         ft_log = np.empty((k, 6))

@@ -326,3 +326,40 @@ def test_drops_land_in_varied_poses_pan_both_faces_up(robot):
     normals_z = np.array(normals_z)
     assert np.any(normals_z > 0.9) and np.any(normals_z < -0.9)
     assert np.std(np.unwrap(np.sort(yaws))) > 0.5
+
+
+def test_a_collision_on_the_last_control_row_is_logged(robot):
+    """Samples are kept every `dec` rows and at the collision's row: a collision on the last
+    row of a trajectory, off the decimation grid, once overflowed the sample buffer."""
+    from graspexp.robot import path_trajectory
+
+    below = Pose(np.array([0.40, -0.20, -0.03]), TOP_DOWN)
+    pre = below @ Pose(np.array([0.0, 0.0, -0.06]), IDENTITY)
+    robot.move_joints(robot.kin.solve(pre, robot.scene.arm_q()).q)
+    d = robot.scene.data
+    state = d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(), d.time
+    way = robot.kin.line(robot.scene.arm_q(), below, 0.005)
+    period = robot.check_steps * robot.dt
+    dec = round(robot.platform.motion.sample_period / period)
+    assert dec > 1
+
+    def restore():
+        d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:], d.time = state
+        mujoco.mj_forward(robot.scene.model, d)
+
+    for duration in np.linspace(1.0, 1.5, 11):
+        traj = path_trajectory(way, duration, period)
+        restore()
+        ended, col, _, _ = robot._execute(traj, 0.07, monitor=True, name="approach")
+        assert ended == "collision"
+        row = round((col.time - state[4]) / period) - 1
+        if row % dec:
+            break
+    else:
+        pytest.fail("every collision fell on the decimation grid")
+    # The same motion cut right after the collision's row: the collision is on the last row.
+    restore()
+    ended, col, samples, _ = robot._execute(traj[: row + 1], 0.07, monitor=True, name="approach")
+    assert ended == "collision"
+    assert samples.t[-1] == pytest.approx(col.time)
+    assert len(samples) == row // dec + 2
