@@ -5,3 +5,22 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def platform():
+    """configs/platform.yaml (a frozen config: shared by every test)."""
+    from graspexp.config import load_platform
+
+    return load_platform()
+
+
+@pytest.fixture(scope="session")
+def pan():
+    """The pan's ObjectModel, loaded from its committed caches (frozen: shared)."""
+    from graspexp.objects import load_object
+
+    return load_object("pan")

@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from graspexp.config import load_platform
 from graspexp.robot import (
     TOP_DOWN,
     Robot,
@@ -24,16 +23,6 @@ G = 9.81
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 #: Top-down with the closing line along world x (across a handle lying along world y).
 ACROSS_Y = matrix_to_quat(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))
-
-
-@pytest.fixture(scope="module")
-def platform():
-    return load_platform()
-
-
-@pytest.fixture(scope="module")
-def pan():
-    return load_object("pan")
 
 
 @pytest.fixture(scope="module")

@@ -26,16 +26,6 @@ G = 9.81
 
 
 @pytest.fixture(scope="module")
-def platform():
-    return load_platform()
-
-
-@pytest.fixture(scope="module")
-def pan():
-    return load_object("pan")
-
-
-@pytest.fixture(scope="module")
 def pan_scene(pan, platform) -> Scene:
     return build_scene(pan, platform)
 

@@ -192,18 +192,26 @@ def visual_model(
         if cache_dir is not None:
             key = model_key(obj, cam.calibration, params, edge_params)
             path = Path(cache_dir) / f"{obj.name}-{key}.npz"
-            if path.is_file():
-                return Descriptors.load(path)
-        desc = acquire_model(model, data, params, edge_params, cam)
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp.npz")
-            desc.save(tmp)
-            tmp.replace(path)
-        return desc
+        return _cached(
+            path, Descriptors.load, lambda: acquire_model(model, data, params, edge_params, cam)
+        )
     finally:
         if camera is None:
             cam.close()
+
+
+def _cached(path: Path | None, load, acquire):
+    """load(path) when the cache file exists, else acquire() saved there atomically (no cache
+    when path is None)."""
+    if path is not None and path.is_file():
+        return load(path)
+    value = acquire()
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        value.save(tmp)
+        tmp.replace(path)
+    return value
 
 
 # -- the view-aware model used for pose estimation --------------------------------------------
@@ -434,15 +442,11 @@ def view_model(
             for p, pr in stable_poses:
                 h.update(np.round(np.r_[p.position, p.quaternion, pr], 6).tobytes())
             path = Path(cache_dir) / f"{obj.name}-views-{h.hexdigest()[:16]}.npz"
-            if path.is_file():
-                return ViewModel.load(path)
-        vm = acquire_view_model(model, data, stable_poses, params, edge_params, cam)
-        if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp.npz")
-            vm.save(tmp)
-            tmp.replace(path)
-        return vm
+        return _cached(
+            path,
+            ViewModel.load,
+            lambda: acquire_view_model(model, data, stable_poses, params, edge_params, cam),
+        )
     finally:
         if camera is None:
             cam.close()
