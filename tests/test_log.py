@@ -219,7 +219,10 @@ def run_and_kill(path, n_done: int, pause: float) -> list[int]:
             reported.append(int(line))
     finally:
         proc.send_signal(signal.SIGKILL)
-        rest, _ = proc.communicate(timeout=30)
+        # Read through the text wrapper: lines it already buffered would be skipped by
+        # communicate(timeout=...), which reads the pipe's file descriptor directly.
+        rest = proc.stdout.read()
+        proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     return reported + [int(x) for x in rest.split()]
 
