@@ -80,11 +80,11 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
         "from pathlib import Path; from graspexp import experiment; "
         "experiment.run(experiment.RunSpec(object='pan', mode='initial', "
         f"run_dir=Path({str(run_dir)!r}), density_path=None, seed=3, workers=2, "
-        "max_trials=400, successes=30, "
+        "max_trials=600, successes=60, "
         "runner='fake_runner:make'), progress=False)"
     )
     env = {**os.environ, "PYTHONPATH": f"{HERE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-           "FAKE_RUNNER_DELAY": "0.02"}  # fmt: skip
+           "FAKE_RUNNER_DELAY": "0.03"}  # fmt: skip
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True)
     log = run_dir / "trials.mcap"
     deadline = time.time() + 60
@@ -95,10 +95,10 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)  # the main process and its workers, like kill -9
     proc.wait()
     before = read_trials(log)
-    assert 10 <= len(before) and sum(r["outcome"] == "s" for r in before) < 30
+    assert 10 <= len(before) and sum(r["outcome"] == "s" for r in before) < 60
 
     s = RunSpec(object="pan", mode="initial", run_dir=run_dir, density_path=None, seed=3,
-                workers=2, max_trials=400, successes=30, runner="fake_runner:make")  # fmt: skip
+                workers=2, max_trials=600, successes=60, runner="fake_runner:make")  # fmt: skip
     summary = experiment.run(s, resume=True, progress=False)
     after = read_trials(log)
     assert after[: len(before)] == before
@@ -108,7 +108,7 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
     for w in (0, 1):
         ks = sorted(k for ww, k in keys if ww == w)
         assert ks == list(range(len(ks)))
-    assert summary["s"] == 30 and summary["trials"] == len(after)
+    assert summary["s"] == 60 and summary["trials"] == len(after)
     assert all(r["seed"] == trial_seed(3, r["worker"], r["worker_trial"]) for r in after)
 
 
