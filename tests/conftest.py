@@ -24,3 +24,11 @@ def pan():
     from graspexp.objects import load_object
 
     return load_object("pan")
+
+
+# Hypothesis's per-example deadline is a timing assertion: on a shared, noisy machine it fails
+# tests for reasons that are not the code's. Examples keep their count; only the clock goes.
+from hypothesis import settings  # noqa: E402
+
+settings.register_profile("graspexp", deadline=None)
+settings.load_profile("graspexp")
