@@ -205,6 +205,7 @@ class _Progress:
         self.new = 0
         self.bar = None
         if enabled:
+            from rich.console import Console
             from rich.progress import (
                 BarColumn,
                 MofNCompleteColumn,
@@ -219,6 +220,7 @@ class _Progress:
                 MofNCompleteColumn(),
                 TextColumn("{task.description}"),
                 TimeElapsedColumn(),
+                console=Console(stderr=True),
                 transient=False,
             )
             self.bar.start()
