@@ -52,6 +52,11 @@ def draw_model(model: Descriptors, path: str | Path, title: str = "visual model"
         seg = np.stack([q - half * t, q + half * t], 1)
         ax.add_collection3d(Line3DCollection(seg, colors=model.colours[:, k], linewidths=2.0))
     _equal(ax, p)
+    return _save(plt, fig, path)
+
+
+def _save(plt, fig, path: str | Path) -> Path:
+    """Write the figure to `path` (its folder made if missing) and free it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
@@ -87,11 +92,7 @@ def draw_density(
     ax.add_collection3d(Line3DCollection(segs[0], colors="tab:blue", linewidths=0.8))
     ax.add_collection3d(Line3DCollection(segs[1], colors="tab:red", linewidths=1.5))
     _equal(ax, np.vstack([p, tail]))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def overlay(
