@@ -25,6 +25,7 @@ separately for the supervisor and the logs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -204,6 +205,7 @@ class Kinematics:
         self.home = np.asarray(scene.platform.arm.home, dtype=float)
         self._jacp = np.zeros((3, self.model.nv))
         self._jacr = np.zeros((3, self.model.nv))
+        self._geometry = _wrist_geometry(self.model, self.ids)
 
     def _set(self, q: np.ndarray) -> None:
         self.data.qpos[self.ids.arm_qpos] = q
@@ -288,11 +290,17 @@ class Kinematics:
     ) -> IKSolution | None:
         """Joint positions putting the TCP at `target` (tcp_to_world), within joint limits.
 
-        Damped least squares from the seeds: `seed` (e.g. the current q), the home
-        configuration, then random configurations within limits (from `rng`; a fixed generator
-        when None, so the answer is deterministic). Returns the first converged solution, or
-        None when no seed converges (unreachable pose).
+        For an arm of the modelled kind (see `_wrist_geometry`: a spherical wrist) the answer
+        is closed-form: of all the solutions within the joint limits (up to 8 branches, joints
+        4 and 6 shifted by 2 pi where their range allows), the one nearest to `seed` (default:
+        the home configuration), checked by forward kinematics on the model; None when there
+        is none (the pose is out of reach). For another arm, damped least squares from the
+        seeds: `seed`, the home configuration, then random configurations within limits (from
+        `rng`; a fixed generator when None), returning the first converged solution; `seeds`
+        caps their number.
         """
+        if self._geometry is not None:
+            return self._solve_closed_form(target, seed)
         rng = rng if rng is not None else np.random.default_rng(0)
         count = seeds or self.cfg.seeds
         starts = []
@@ -308,6 +316,43 @@ class Kinematics:
                 q = self._nearest_equivalent(q, ref)
                 return IKSolution(q, ep, er, it, i)
         return None
+
+    def solutions(self, target: Pose) -> np.ndarray:
+        """Every closed-form solution (k, 6) of tcp_to_world `target` within the joint
+        limits (unverified; k may be 0). Requires the spherical-wrist geometry."""
+        if self._geometry is None:
+            raise PlanningError("closed-form IK needs a spherical-wrist arm (see _wrist_geometry)")
+        return _closed_form(self._geometry, target, self.lower, self.upper)
+
+    def _solve_closed_form(self, target: Pose, seed: np.ndarray | None) -> IKSolution | None:
+        ref = self.home if seed is None else np.asarray(seed, dtype=float)
+        cand = self.solutions(target)
+        if len(cand) == 0:
+            return None
+        order = np.argsort(np.max(np.abs(cand - ref), axis=1), kind="stable")
+        cfg = self.cfg
+        for i in order:
+            q = cand[i]
+            ep, er = self._errors(target, q)
+            if ep < cfg.position_tolerance and er < cfg.rotation_tolerance:
+                return IKSolution(q, ep, er, 0, int(i))
+            # Numerical round-off near a singularity: a few DLS steps from the branch.
+            q, ep, er, it = self._solve_from(target, q)
+            if ep < cfg.position_tolerance and er < cfg.rotation_tolerance:
+                return IKSolution(q, ep, er, it, int(i))
+        return None
+
+    def _errors(self, target: Pose, q: np.ndarray) -> tuple[float, float]:
+        """Position (m) and rotation (rad) error of fk(q) against target."""
+        self.data.qpos[self.ids.arm_qpos] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        s = self.ids.tcp_site
+        ep = float(np.linalg.norm(self.data.site_xpos[s] - np.asarray(target.position)))
+        r = self.data.site_xmat[s].reshape(3, 3).T @ quat_to_matrix(
+            np.asarray(target.quaternion, dtype=float)
+        )
+        er = math.acos(min(max(0.5 * (float(np.trace(r)) - 1.0), -1.0), 1.0))
+        return ep, er
 
     def solve_or_raise(self, target: Pose, seed: np.ndarray | None = None) -> IKSolution:
         sol = self.solve(target, seed)
@@ -333,6 +378,140 @@ class Kinematics:
                 return None
             out.append(sol.q)
         return np.array(out)
+
+
+# --- closed-form inverse kinematics (spherical wrist) -----------------------------------------
+
+
+@dataclass(frozen=True)
+class _WristGeometry:
+    """The arm's geometry for closed-form IK, read from the compiled model.
+
+    Joint 1 about world z at the origin; joints 2 and 3 parallel (y) at `shoulder` height,
+    joint 3 offset by `offset` along y and `upper` along z; joints 4 (z), 5 (y), 6 (z) meet at
+    the wrist centre, `forearm` along z from joint 3; the TCP lies `tool` along z of joint 6
+    from the wrist centre, with the frames of every body aligned at q = 0.
+    """
+
+    shoulder: float
+    offset: float
+    upper: float
+    forearm: float
+    tool: float
+
+
+def _wrist_geometry(model: mujoco.MjModel, ids) -> _WristGeometry | None:
+    """The spherical-wrist geometry of the model's arm, or None when the arm is not of that
+    form (then IK falls back to damped least squares)."""
+    axes = ("z", "y", "y", "z", "y", "z")
+    unit = {"y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
+    bodies = [int(model.jnt_bodyid[j]) for j in ids.arm_joints]
+    tcp_body = int(model.site_bodyid[ids.tcp_site])
+    chain = []
+    b = tcp_body
+    while b != 0:
+        chain.append(b)
+        b = int(model.body_parentid[b])
+    chain.reverse()
+    if bodies != [c for c in chain if c in bodies] or chain.index(bodies[0]) > 1:
+        return None
+    for j, axis in zip(ids.arm_joints, axes, strict=True):
+        if not np.allclose(model.jnt_axis[j], unit[axis]) or np.any(model.jnt_pos[j] != 0):
+            return None
+    between = chain[chain.index(bodies[0]) :]
+    identity = np.array([1.0, 0.0, 0.0, 0.0])
+    if not all(np.allclose(model.body_quat[c], identity) for c in between):
+        return None
+    if not np.allclose(model.site_quat[ids.tcp_site], identity):
+        return None
+    pos = [model.body_pos[c] for c in bodies]
+    rest = [model.body_pos[c] for c in between if c not in bodies]
+    tcp = model.site_pos[ids.tcp_site]
+    base = model.body_pos[bodies[0]]
+    lateral_ok = (
+        np.allclose(base, 0.0)
+        and np.allclose(pos[1][:2], 0.0)
+        and abs(pos[2][0]) < 1e-12
+        and np.allclose(pos[3][:2], 0.0)
+        and np.allclose(pos[4][:2], 0.0)
+        and np.allclose(pos[5][:2], 0.0)
+        and all(np.allclose(r[:2], 0.0) for r in rest)
+        and np.allclose(tcp[:2], 0.0)
+    )
+    if not lateral_ok:
+        return None
+    return _WristGeometry(
+        shoulder=float(pos[1][2]),
+        offset=float(pos[2][1]),
+        upper=float(pos[2][2]),
+        forearm=float(pos[3][2] + pos[4][2]),
+        tool=float(pos[5][2] + sum(r[2] for r in rest) + tcp[2]),
+    )
+
+
+def _wrap_into(angle: float, lo: float, hi: float) -> list[float]:
+    """Every angle + 2 pi k inside [lo, hi] (within 1e-9, clipped onto the range)."""
+    tau = 2.0 * math.pi
+    a = angle - tau * math.ceil((angle - hi - 1e-9) / tau)
+    out = []
+    while a >= lo - 1e-9:
+        out.append(min(max(a, lo), hi))
+        a -= tau
+    return out
+
+
+def _closed_form(g: _WristGeometry, target: Pose, lower: np.ndarray, upper: np.ndarray):
+    """Joint solutions (k, 6) of tcp_to_world `target` within [lower, upper]: two shoulder
+    branches (q1) x two elbow branches (q3) x two wrist branches (q5 sign), joints 4 and 6
+    at every 2 pi shift their ranges allow."""
+    lo, hi = lower.tolist(), upper.tolist()
+    rot = quat_to_matrix(np.asarray(target.quaternion, dtype=float))
+    wx, wy, wz = (np.asarray(target.position, dtype=float) - g.tool * rot[:, 2]).tolist()
+    rho2 = wx * wx + wy * wy
+    if rho2 < g.offset**2:
+        return np.zeros((0, 6))
+    reach = math.sqrt(rho2 - g.offset**2)
+    z = wz - g.shoulder
+    c3 = (reach * reach + z * z - g.upper**2 - g.forearm**2) / (2.0 * g.upper * g.forearm)
+    if abs(c3) > 1.0 + 1e-12:
+        return np.zeros((0, 6))
+    elbow = math.acos(min(max(c3, -1.0), 1.0))
+
+    def inside(v: float, j: int) -> bool:
+        return lo[j] - 1e-9 <= v <= hi[j] + 1e-9
+
+    out = []
+    for xp in (reach, -reach):  # the arm's plane faces the wrist centre, or turns its back
+        q1 = math.atan2(wy, wx) - math.atan2(g.offset, xp)
+        q1 = (q1 + math.pi) % (2.0 * math.pi) - math.pi
+        c1, s1 = math.cos(q1), math.sin(q1)
+        for q3 in (elbow, -elbow) if elbow > 0.0 else (elbow,):
+            q2 = math.atan2(xp, z) - math.atan2(
+                g.forearm * math.sin(q3), g.upper + g.forearm * math.cos(q3)
+            )
+            q2 = (q2 + math.pi) % (2.0 * math.pi) - math.pi
+            if not (inside(q1, 0) and inside(q2, 1) and inside(q3, 2)):
+                continue
+            ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
+            r03 = np.array([[c1 * ca, -s1, c1 * sa], [s1 * ca, c1, s1 * sa], [-sa, 0.0, ca]])
+            m = (r03.T @ rot).tolist()  # = Rz(q4) Ry(q5) Rz(q6)
+            sb = math.hypot(m[0][2], m[1][2])
+            if sb < 1e-9:  # wrist straight: only q4 + q6 matters, q4 = 0 (q5 = pi is beyond
+                if m[2][2] < 0.0:  # joint 5's range)
+                    continue
+                wrists = [(0.0, 0.0, math.atan2(m[1][0], m[0][0]))]
+            else:
+                q4 = math.atan2(m[1][2], m[0][2])
+                q5 = math.atan2(sb, m[2][2])
+                q6 = math.atan2(m[2][1], -m[2][0])
+                wrists = [(q4, q5, q6), (q4 + math.pi, -q5, q6 + math.pi)]
+            for q4, q5, q6 in wrists:
+                if not inside(q5, 4):
+                    continue
+                for v4 in _wrap_into(q4, lo[3], hi[3]):
+                    for v6 in _wrap_into(q6, lo[5], hi[5]):
+                        out.append([q1, q2, q3, v4, q5, v6])
+    return np.clip(np.array(out, dtype=float).reshape(-1, 6), lower, upper)
 
 
 # --- the robot --------------------------------------------------------------------------------

@@ -129,6 +129,27 @@ def test_ik_respects_joint_limits(scene):
     assert solved >= 9
 
 
+def test_closed_form_ik_recovers_every_configuration(scene):
+    """The pose of a random in-limit configuration has that configuration among its
+    closed-form solutions, every solution reproduces the pose, and `solve` seeded with the
+    configuration returns it (the nearest solution to the seed)."""
+    r = Robot(scene)
+    assert r.kin._geometry is not None  # the TX60L-class arm has a spherical wrist
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        q = rng.uniform(r.kin.lower, r.kin.upper)
+        target = r.kin.fk(q)
+        sols = r.kin.solutions(target)
+        assert np.min(np.max(np.abs(sols - q), axis=1)) < 1e-7
+        for s in sols:
+            assert r.kin.within_limits(s)
+            reached = r.kin.fk(s)
+            assert np.linalg.norm(reached.position - target.position) < 1e-9
+            assert quat_angle(reached.quaternion, target.quaternion) < 1e-7
+        sol = r.kin.solve(target, q)
+        assert np.max(np.abs(sol.q - q)) < 1e-7
+
+
 def test_ik_jacobian_matches_finite_differences(scene):
     """mj_jacSite (used by the IK) against finite differences of the forward kinematics."""
     r = Robot(scene)
