@@ -37,10 +37,11 @@ Crash safety
 ------------
 A trial's messages are buffered in a ``TrialLog`` (picklable, so worker processes can build
 them) and written by ``RunLog.write_trial`` in one go, ending with its ``/graspexp/trial``
-record; the writer then closes the MCAP chunk, flushes and (by default) fsyncs. A run killed at
-any moment therefore leaves a file whose every complete chunk holds whole trials, except
-possibly the last trial's messages without its record; the tolerant reader stops at the first
-damaged byte and only records count as trials, so at most the trial in flight is lost.
+record; the writer then closes the MCAP chunk and flushes it to the OS (and fsyncs every few
+seconds, against power loss). A run killed at any moment therefore leaves a file whose every
+complete chunk holds whole trials, except possibly the last trial's messages without its
+record; the tolerant reader stops at the first damaged byte and only records count as trials,
+so at most the trial in flight is lost.
 
 Resume: ``RunLog(path, header, resume=True)`` reads the old file (tolerantly), writes its
 metadata and every message up to the last complete trial record into ``PATH.tmp``, fsyncs,
@@ -376,10 +377,10 @@ def foxglove_time(ns: int) -> dict:
 
 def foxglove_pose(pose: Pose) -> dict:
     """foxglove.Pose of a graspexp Pose: (w, x, y, z) becomes {x, y, z, w}."""
-    p = np.asarray(pose.position, dtype=float).reshape(3)
-    w, x, y, z = (float(v) for v in np.asarray(pose.quaternion, dtype=float).reshape(4))
+    px, py, pz = np.asarray(pose.position, dtype=float).reshape(3).tolist()
+    w, x, y, z = np.asarray(pose.quaternion, dtype=float).reshape(4).tolist()
     return {
-        "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
+        "position": {"x": px, "y": py, "z": pz},
         "orientation": {"x": x, "y": y, "z": z, "w": w},
     }
 
@@ -553,6 +554,36 @@ class TrialLog:
                 }
             )
         self.add(TF_TOPIC, t, {"transforms": transforms})
+
+    def frame_arrays(
+        self,
+        t: float,
+        children: Sequence[str],
+        positions: np.ndarray,
+        quaternions: np.ndarray,
+        parent: str = "world",
+    ) -> None:
+        """`frames` of many children at once: positions (n, 3) m and quaternions (n, 4)
+        (w, x, y, z) of child_to_parent (the fast path for the robot's links)."""
+        pos = np.asarray(positions, dtype=float).reshape(-1, 3).tolist()
+        quat = np.asarray(quaternions, dtype=float).reshape(-1, 4).tolist()
+        if not (len(pos) == len(quat) == len(children)):
+            raise ValueError("frame_arrays: children, positions and quaternions differ in length")
+        self.add(
+            TF_TOPIC,
+            t,
+            {
+                "transforms": [
+                    {
+                        "parent_frame_id": parent,
+                        "child_frame_id": child,
+                        "translation": {"x": p[0], "y": p[1], "z": p[2]},
+                        "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
+                    }
+                    for child, p, q in zip(children, pos, quat, strict=True)
+                ]
+            },
+        )
 
     def pose(self, t: float, name: str, pose: Pose, frame_id: str = "world") -> None:
         """A named pose (e.g. object_true, object_estimated, grasp) as foxglove.PoseInFrame on
@@ -797,7 +828,10 @@ class RunLog:
     resume: continue an existing log (see the module docstring); the stored header is kept,
     and its `must_match` keys must equal this header's (LogError otherwise). A missing file
     starts fresh. Without resume, an existing file is refused (LogError) unless overwrite.
-    fsync: fsync after every trial (survives power loss; a killed process needs only flush).
+    fsync_every_s: after a trial, fsync when this many seconds of wall time passed since the
+    last fsync (0: after every trial; None: only when closing). Every trial is flushed to
+    the OS at once, which is all a killed process needs; fsync guards against power loss,
+    so a power cut loses at most the trials of the last `fsync_every_s` seconds.
     """
 
     def __init__(
@@ -808,7 +842,7 @@ class RunLog:
         resume: bool = False,
         overwrite: bool = False,
         must_match: Sequence[str] = ("object", "mode", "seed"),
-        fsync: bool = True,
+        fsync_every_s: float | None = 5.0,
         chunk_size: int = 512 * 1024,
         compression: str = "zstd",
     ) -> None:
@@ -822,7 +856,10 @@ class RunLog:
             raise ValueError(f"run header misses {', '.join(missing)}")
         if header["mode"] not in MODES:
             raise ValueError(f"run header: mode {header['mode']!r} is not one of {MODES}")
-        self._fsync = fsync
+        if fsync_every_s is not None and not fsync_every_s >= 0.0:
+            raise ValueError(f"fsync_every_s must be >= 0 or None, not {fsync_every_s}")
+        self._fsync_every = fsync_every_s
+        self._fsynced = time.monotonic()
         self._compression = {
             "zstd": CompressionType.ZSTD,
             "lz4": CompressionType.LZ4,
@@ -928,7 +965,7 @@ class RunLog:
         self._closed = True
         self._writer.finish()
         self._file.flush()
-        if self._fsync:
+        if self._fsync_every is not None:
             os.fsync(self._file.fileno())
         self._file.close()
 
@@ -967,7 +1004,7 @@ class RunLog:
         return TrialLog(trial)
 
     def write_trial(self, trial_log: TrialLog, record: Mapping[str, Any]) -> dict:
-        """Write one trial's messages and its record, then end the chunk and flush (fsync).
+        """Write one trial's messages and its record, then end the chunk and flush.
 
         record: the /graspexp/trial fields (TRIAL_SCHEMA; `trial` must equal trial_log.trial
         and not be logged yet). `wall_s` defaults to the wall time since the TrialLog was made;
@@ -1037,8 +1074,11 @@ class RunLog:
     def _sync(self, force_fsync: bool = False) -> None:
         self._writer.flush()
         self._file.flush()
-        if self._fsync or force_fsync:
+        every = self._fsync_every
+        now = time.monotonic()
+        if force_fsync or (every is not None and now - self._fsynced >= every):
             os.fsync(self._file.fileno())
+            self._fsynced = now
 
 
 def _encode_header(header: Mapping[str, Any]) -> dict[str, str]:

@@ -89,7 +89,8 @@ class GraspTrials:
         self._perception = perception
         self._fk_data = mujoco.MjData(self.scene.model)
         geom_bodies = self.scene.model.geom_bodyid[self.scene.ids.robot_geoms]
-        self._link_bodies = sorted({int(b) for b in geom_bodies})
+        self._link_bodies = np.array(sorted({int(b) for b in geom_bodies}))
+        self._link_names = [self.scene.model.body(int(b)).name for b in self._link_bodies]
         self.density = GraspDensity.load(spec.density_path)
         self.start = self.fsm.initial
         self.relocate = True
@@ -200,22 +201,21 @@ class GraspTrials:
                 residual_force=s.residual[i, :3], residual_torque=s.residual[i, 3:],
             )  # fmt: skip
             ctx.tlog.gripper(t, float(s.gap[i]))
-            ctx.tlog.frames(t, self._link_poses(s.q[i], float(s.gap[i])))
+            ctx.tlog.frame_arrays(t, self._link_names, *self._link_poses(s.q[i], float(s.gap[i])))
         now = float(self.scene.data.time) - ctx.t0
         ctx.tlog.frames(now, {"object": self.scene.object_pose()})
         if res.collision is not None:
             t = float(res.collision.time) - ctx.t0
             ctx.tlog.text(t, f"F/T collision during {res.primitive}", 3)
 
-    def _link_poses(self, q: np.ndarray, gap: float) -> dict[str, Pose]:
-        """World poses of the robot's bodies at arm joints q (6,) and finger gap (m)."""
+    def _link_poses(self, q: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (n, 3) and quaternions (n, 4) of the robot's bodies (in the order
+        of `_link_names`) at arm joints q (6,) and finger gap (m)."""
         m, d, ids = self.scene.model, self._fk_data, self.scene.ids
         d.qpos[ids.arm_qpos] = q
         d.qpos[ids.finger_qpos] = gap / 2.0
         mujoco.mj_kinematics(m, d)
-        return {
-            m.body(b).name: Pose(d.xpos[b].copy(), d.xquat[b].copy()) for b in self._link_bodies
-        }
+        return d.xpos[self._link_bodies], d.xquat[self._link_bodies]
 
     # -- the states -------------------------------------------------------------------------
 

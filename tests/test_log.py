@@ -74,7 +74,7 @@ def make_trial(i: int, rng: np.random.Generator) -> tuple[TrialLog, dict]:
 
 def write_log(path, n, start=0, **kw):
     rng = np.random.default_rng(0)
-    with RunLog(path, HEADER, fsync=False, **kw) as log:
+    with RunLog(path, HEADER, fsync_every_s=None, **kw) as log:
         records = [log.write_trial(*make_trial(i, rng)) for i in range(start, start + n)]
     return records
 
@@ -83,7 +83,7 @@ def test_written_and_read_back_equal(tmp_path):
     path = tmp_path / "trials.mcap"
     rng = np.random.default_rng(0)
     written, logs = [], []
-    with RunLog(path, HEADER, fsync=False) as log:
+    with RunLog(path, HEADER, fsync_every_s=None) as log:
         for i in range(6):
             tl, rec = make_trial(i, rng)
             logs.append((tl, rec))
@@ -157,9 +157,29 @@ def test_standard_mcap_reader_sees_schemas(tmp_path):
         assert n == 2
 
 
+def test_frame_arrays_writes_what_frames_writes():
+    from graspexp.se3 import Pose, random_quaternions
+
+    rng = np.random.default_rng(4)
+    names = ["link1", "link2", "gripper"]
+    pos, quat = rng.normal(size=(3, 3)), random_quaternions(3, rng)
+    a, b = TrialLog(0), TrialLog(0)
+    a.frames(0.5, {n: Pose(p, q) for n, p, q in zip(names, pos, quat, strict=True)})
+    b.frame_arrays(0.5, names, pos, quat)
+    assert a.messages[0][0] == b.messages[0][0] == TF_TOPIC
+    assert a.messages[0][3] == b.messages[0][3]
+    with pytest.raises(ValueError, match="differ in length"):
+        b.frame_arrays(0.5, names[:2], pos, quat)
+
+
+def test_fsync_interval_is_checked(tmp_path):
+    with pytest.raises(ValueError, match="fsync_every_s"):
+        RunLog(tmp_path / "a.mcap", HEADER, fsync_every_s=-1.0)
+
+
 def test_bad_records_and_duplicates_are_refused(tmp_path):
     rng = np.random.default_rng(1)
-    with RunLog(tmp_path / "a.mcap", HEADER, fsync=False) as log:
+    with RunLog(tmp_path / "a.mcap", HEADER, fsync_every_s=None) as log:
         tl, rec = make_trial(0, rng)
         for key, value, msg in [
             ("outcome", "win", "outcome 'win'"),
@@ -191,7 +211,7 @@ CHILD = textwrap.dedent(
     from graspexp.log import RunLog
     rng = np.random.default_rng(0)
     pause = float(sys.argv[3])
-    log = RunLog(sys.argv[1], HEADER, fsync=False, chunk_size=2048)
+    log = RunLog(sys.argv[1], HEADER, fsync_every_s=None, chunk_size=2048)
     i = 0
     while True:
         tl, rec = make_trial(i, rng)
@@ -238,7 +258,7 @@ def test_sigkill_loses_at_most_the_trial_in_flight(tmp_path, pause):
     assert not info.finished and info.header["seed"] == HEADER["seed"]
     # Resume continues the numbering, to a quota, with no trial lost or doubled.
     rng = np.random.default_rng(5)
-    with RunLog(path, HEADER, resume=True, fsync=False) as log:
+    with RunLog(path, HEADER, resume=True, fsync_every_s=None) as log:
         assert log.recovered == len(got) and log.next_trial == len(got)
         assert log.trials == got
         for i in range(log.next_trial, 12):
@@ -258,14 +278,14 @@ def test_resume_twice_and_header_mismatch(tmp_path):
     with pytest.raises(LogError, match="cannot resume: seed is 7 in the log, 8 now"):
         RunLog(path, {**HEADER, "seed": 8}, resume=True)
     rng = np.random.default_rng(2)
-    with RunLog(path, HEADER, resume=True, fsync=False) as log:
+    with RunLog(path, HEADER, resume=True, fsync_every_s=None) as log:
         clock = log.clock_s
         assert clock > first[-1]["t_start_s"] + first[-1]["sim_s"]
         rec = log.write_trial(*make_trial(3, rng))
         assert rec["t_start_s"] == pytest.approx(clock)
         with pytest.raises(LogError, match="already logged"):
             log.write_trial(*make_trial(1, rng))
-    with RunLog(path, HEADER, resume=True, fsync=False) as log:
+    with RunLog(path, HEADER, resume=True, fsync_every_s=None) as log:
         assert log.recovered == 4
         # Out-of-order indices (parallel workers) are fine; holes stay holes.
         log.write_trial(*make_trial(6, rng))
@@ -276,7 +296,7 @@ def test_resume_twice_and_header_mismatch(tmp_path):
     assert got[:3] == first
     assert len(scan(path).resumes) == 2
     # A resume of a missing file starts a fresh log.
-    with RunLog(tmp_path / "new.mcap", HEADER, resume=True, fsync=False) as log:
+    with RunLog(tmp_path / "new.mcap", HEADER, resume=True, fsync_every_s=None) as log:
         assert log.recovered == 0 and log.next_trial == 0
 
 
@@ -299,7 +319,7 @@ def test_resume_drops_the_partial_trial(tmp_path):
     s = cut_scan(lo)
     assert len(s.trials) == 2 and s.messages > s.last_trial_message + 1
     assert full.messages > s.messages
-    with RunLog(cut_path, HEADER, resume=True, fsync=False) as log:
+    with RunLog(cut_path, HEADER, resume=True, fsync_every_s=None) as log:
         assert log.next_trial == 2
     s2 = scan(cut_path)
     assert s2.messages == s.last_trial_message + 1  # the orphans are gone
@@ -325,7 +345,7 @@ def test_truncation_at_any_offset_recovers_a_prefix(tmp_path):
     for n in offsets[::25]:
         cut.write_bytes(data[:n])
         before = read_trials(cut)
-        with RunLog(cut, HEADER, resume=True, fsync=False) as log:
+        with RunLog(cut, HEADER, resume=True, fsync_every_s=None) as log:
             assert log.trials == before
         assert read_trials(cut) == before
 

@@ -30,7 +30,7 @@ def rerun_cli() -> str:
 
 def synthetic_log(path: Path, n: int = 3) -> None:
     """n trials with links, object (true, estimated), grasp, F/T, gap, joints, plan, image."""
-    with RunLog(path, HEADER, fsync=False) as log:
+    with RunLog(path, HEADER) as log:
         for i in range(n):
             tl = TrialLog(i)
             obj = Pose(np.array([0.45, 0.0, 0.01]), axis_angle_to_quat(np.array([0, 0, 1.0]), i))
