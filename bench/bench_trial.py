@@ -17,7 +17,8 @@ from graspexp import experiment
 from graspexp.config import load_experiment
 
 OBJECT = "pan"
-SUCCESSES = 2
+TRIALS = 400  # a fixed workload: the run stops at this many trials (its success quota is
+SUCCESSES = 200  # out of reach), so that runs compare trial for trial
 
 
 class StepTimer:
@@ -56,7 +57,7 @@ def main() -> None:
         experiment.ensure_initial_density(OBJECT, density, config)
         spec = experiment.RunSpec(
             object=OBJECT, mode="initial", run_dir=root / "initial", density_path=density,
-            seed=0, workers=1, max_trials=2000, successes=SUCCESSES, config=config,
+            seed=0, workers=1, max_trials=TRIALS, successes=SUCCESSES, config=config,
         )  # fmt: skip
         with StepTimer() as steps:
             t0 = time.perf_counter()
@@ -64,7 +65,7 @@ def main() -> None:
             wall = time.perf_counter() - t0
     timing = summary["timing"]
     moved = summary["s"] + summary["e_r"]
-    print(f"   {OBJECT}, initial density, {SUCCESSES} successes: {summary['trials']} trials "
+    print(f"   {OBJECT}, initial density, {summary['trials']} trials "
           f"(s {summary['s']}, e_r {summary['e_r']}, e_p {summary['e_p']}, "
           f"ignored {summary['ignored']}), {moved} with arm motion")  # fmt: skip
     print(f"   simulated time      {summary['sim_s']:8.1f} s")

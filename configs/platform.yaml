@@ -21,7 +21,8 @@ floor:
 arm:
   # Joint configurations (rad, joint1..joint6).
   home: [0.0, 0.25, 1.75, 0.0, 1.14, 0.0]    # gripper ~0.35 m above the drop area, pointing down
-  park: [3.14, -0.35, 2.3, 0.0, 1.1, 0.0]    # behind the robot, out of the cameras' view
+  park: [0.0, -0.1, 1.6, 0.0, 1.6, 0.0]     # TCP ~0.56 m above the drop area: above the cameras'
+                                             # view (tests/test_robot.py renders it), near home
   joint_speed: 1.2         # rad/s, peak joint speed of point-to-point moves
   min_move_time: 0.4       # s
 

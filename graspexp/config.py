@@ -337,7 +337,7 @@ class ArmSection(Frozen):
     """Named joint configurations (rad) and point-to-point timing."""
 
     home: Joints6 = (0.0, 0.25, 1.75, 0.0, 1.14, 0.0)
-    park: Joints6 = (3.14, -0.35, 2.3, 0.0, 1.1, 0.0)
+    park: Joints6 = (0.0, -0.1, 1.6, 0.0, 1.6, 0.0)
     joint_speed: Positive = 1.2
     min_move_time: Positive = 0.4
 

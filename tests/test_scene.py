@@ -156,6 +156,31 @@ def test_parked_arm_leaves_the_drop_area_in_view(platform):
                 assert geomid[0] == floor, (name, x, y, m.geom(int(geomid[0])).name)
 
 
+def test_parked_arm_is_out_of_both_images(platform):
+    """At the park configuration no part of the arm or gripper is seen by either camera (a
+    segmentation render): only the base and joint 1's column are in view, which look the
+    same in every configuration (a cylinder about joint 1's axis)."""
+    scene = build_scene(None, platform)
+    m, d = scene.model, scene.data
+    d.qpos[scene.ids.arm_qpos] = platform.arm.park
+    mujoco.mj_forward(m, d)
+    base = {i for i in range(m.ngeom) if m.geom_bodyid[i] == m.body("base").id}
+    base.add(m.geom("link1_column").id)
+    moving = sorted(set(int(g) for g in scene.ids.robot_geoms) - base)
+    try:
+        renderer = mujoco.Renderer(m, platform.cameras.height, platform.cameras.width)
+    except Exception as exc:  # noqa: BLE001 (no OpenGL context on this machine)
+        pytest.skip(f"no OpenGL: {exc}")
+    with renderer:
+        renderer.enable_segmentation_rendering()
+        for name in STEREO_CAMERAS:
+            renderer.update_scene(d, camera=name)
+            seg = renderer.render()
+            geoms = seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]
+            assert np.isin(list(base), geoms).any(), name  # the render does show the robot
+            assert not np.isin(geoms, moving).any(), name
+
+
 def test_render_matches_projection(pan, platform, tmp_path):
     """The pan's pixels in a rendered image sit where K and camera_to_world project it."""
     scene = build_scene(pan, platform)
