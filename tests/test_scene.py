@@ -169,7 +169,7 @@ def test_parked_arm_is_out_of_both_images(platform):
     moving = sorted(set(int(g) for g in scene.ids.robot_geoms) - base)
     try:
         renderer = mujoco.Renderer(m, platform.cameras.height, platform.cameras.width)
-    except Exception as exc:  # noqa: BLE001 (no OpenGL context on this machine)
+    except Exception as exc:  # no OpenGL context on this machine
         pytest.skip(f"no OpenGL: {exc}")
     with renderer:
         renderer.enable_segmentation_rendering()
