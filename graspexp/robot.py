@@ -998,21 +998,27 @@ class Robot:
 
     def drop_object_randomly(self, rng: np.random.Generator) -> PlacementResult:
         """Let the object fall from a random pose above a random point of the drop area (arm
-        parked) until it rests at a usable pose; retries up to `drop_area.max_attempts`."""
+        parked) until it rests at a usable pose; retries up to `drop_area.max_attempts`.
+        Release poses where the object would touch the parked arm are drawn again."""
         da = self.platform.drop_area
         park = np.asarray(self.platform.arm.park, dtype=float)
         if np.max(np.abs(self.scene.arm_q() - park)) > 1e-2:
             self.park()
         reasons: tuple[str, ...] = ()
         for attempt in range(1, da.max_attempts + 1):
-            position = np.array(
-                [rng.uniform(*da.x), rng.uniform(*da.y), rng.uniform(*da.release_height)]
-            )
-            quat = random_quaternions(1, rng)[0]
-            # Release the object's centroid (not its origin) above the chosen point.
-            centroid = np.asarray(self.scene.obj.mesh.centroid)
-            offset = Pose(np.zeros(3), quat).apply(centroid)
-            self.scene.set_object_pose(Pose(position - offset, quat))
+            for _draw in range(100):
+                position = np.array(
+                    [rng.uniform(*da.x), rng.uniform(*da.y), rng.uniform(*da.release_height)]
+                )
+                quat = random_quaternions(1, rng)[0]
+                # Release the object's centroid (not its origin) above the chosen point.
+                centroid = np.asarray(self.scene.obj.mesh.centroid)
+                offset = Pose(np.zeros(3), quat).apply(centroid)
+                self.scene.set_object_pose(Pose(position - offset, quat))  # and mj_forward
+                if not robot_contacts(self.scene, include_pads_on_object=True):
+                    break
+            else:
+                raise PlanningError("no release pose of the drop area clears the parked arm")
             settled = self.settle()
             reasons = () if settled.settled else ("not_settled",)
             reasons = reasons + self.check_placement()

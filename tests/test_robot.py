@@ -321,6 +321,44 @@ def test_a_dropped_object_settles_within_seconds(robot):
     assert np.linalg.norm(robot.scene.object_pose().position - pose.position) < 2e-3
 
 
+def test_the_supervisor_never_releases_the_object_onto_the_parked_arm(robot, monkeypatch):
+    """Every release that is let fall starts clear of the parked arm; a drop area whose every
+    release pose touches the gripper is refused with a clear error."""
+    from graspexp import robot as robot_module
+    from graspexp.errors import PlanningError
+
+    robot.park()
+    touching = []
+    original = robot_module.robot_contacts
+
+    def spy(scene, **kw):
+        hit = original(scene, **kw)
+        touching.append(bool(hit))
+        return hit
+
+    monkeypatch.setattr(robot_module, "robot_contacts", spy)
+    settle = robot.settle
+    released_clear = []
+
+    def settle_spy(*a, **kw):
+        released_clear.append(not touching[-1])
+        return settle(*a, **kw)
+
+    monkeypatch.setattr(robot, "settle", settle_spy)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        robot.drop_object_randomly(rng)
+    assert released_clear and all(released_clear)
+    # A drop area reduced to the point under the parked TCP, at the fingers' height.
+    tcp = robot.kin.fk(np.asarray(robot.platform.arm.park)).position
+    da = robot.platform.drop_area.model_copy(
+        update={"x": (tcp[0], tcp[0]), "y": (tcp[1], tcp[1]), "release_height": (tcp[2],) * 2}
+    )
+    monkeypatch.setattr(robot, "platform", robot.platform.model_copy(update={"drop_area": da}))
+    with pytest.raises(PlanningError, match="clears the parked arm"):
+        robot.drop_object_randomly(rng)
+
+
 def test_drops_land_in_varied_poses_pan_both_faces_up(robot):
     rng = np.random.default_rng(11)
     robot.park()
