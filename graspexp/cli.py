@@ -172,11 +172,14 @@ def replay_cmd(
     out: Path = typer.Option(None, "--out", help="Rerun recording to write (default LOG.rrd)."),
     spawn: bool = typer.Option(False, "--spawn", help="Open a Rerun viewer instead."),
     mesh: bool = typer.Option(True, "--mesh/--no-mesh", help="Draw the object's mesh."),
+    trials: str = typer.Option(
+        None, "--trials", metavar="A:B", help="Only trials A to B-1 (A:, :B or A alone too)."
+    ),
 ) -> None:
     """Replay a log in Rerun: robot links, object (true, estimated), grasp, F/T, FSM state."""
     from graspexp.replay import replay
 
-    for line in replay(log, out, spawn=spawn, mesh=mesh).lines():
+    for line in replay(log, out, spawn=spawn, mesh=mesh, trials=trials).lines():
         typer.echo(line)
 
 

@@ -22,13 +22,20 @@ Entities (world z up, metres):
 
 Timelines: `sim_time` (the log's run clock of simulated time, seconds), `wall_time` (when each
 message was recorded) and `trial` (trial index).
+
+How: the log is read once, one trial at a time (a trial's messages precede its record on
+/graspexp/trial, see graspexp/log.py), so that messages without a `trial` field get the index of
+the record that closes their block. Rows are buffered per entity, in log order, and sent with
+`send_columns` whenever an entity holds `chunk_rows` of them, so memory stays bounded on logs of
+any length; only images are logged one by one.
 """
 
 from __future__ import annotations
 
-import bisect
+import base64
 import os
 import uuid
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,11 +54,9 @@ from graspexp.log import (
     TF_TOPIC,
     TRIAL_TOPIC,
     LogMessage,
-    pose_from_foxglove,
     read_messages,
     scan,
 )
-from graspexp.se3 import Pose
 
 OBJECT_FRAMES = {
     "object": "world/object/true",
@@ -63,6 +68,15 @@ OBJECT_FRAMES = {
 
 AXIS_LENGTH = 0.05  # m: length of the axes drawn for each frame
 FINGER_HALF_GAP = 0.04  # m: half the opening drawn in the grasp glyph
+CHUNK_ROWS = 4096
+"""Rows an entity buffers before they are sent as one Rerun chunk."""
+
+FT_FIELDS = ("force", "torque", "residual_force", "residual_torque")
+TEXT_LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
+"""foxglove.Log levels as Rerun text log levels."""
+
+TrialRange = tuple[int | None, int | None]
+"""Trial indices [start, stop) to replay; None is open-ended."""
 
 
 @dataclass
@@ -88,9 +102,28 @@ class ReplaySummary:
         return out
 
 
-def _xyzw(pose: Pose) -> list[float]:
-    w, x, y, z = (float(v) for v in np.asarray(pose.quaternion).reshape(4))
-    return [x, y, z, w]
+def parse_trial_range(text: str) -> TrialRange:
+    """`A:B` (trials A to B-1), `A:` (from A), `:B` (before B) or `A` (trial A alone) as
+    (start, stop); GraspexpError for anything else."""
+    parts = text.strip().split(":")
+    try:
+        if len(parts) == 1:
+            start = int(parts[0])
+            bounds: TrialRange = (start, start + 1)
+        elif len(parts) == 2:
+            bounds = tuple(int(p) if p.strip() else None for p in parts)  # type: ignore[assignment]
+        else:
+            raise ValueError
+    except ValueError:
+        raise GraspexpError(
+            f"--trials {text!r}: expected A:B, A:, :B or A (trial indices)"
+        ) from None
+    start, stop = bounds
+    if (start is not None and start < 0) or (stop is not None and stop < 0):
+        raise GraspexpError(f"--trials {text!r}: trial indices are >= 0")
+    if start is not None and stop is not None and stop <= start:
+        raise GraspexpError(f"--trials {text!r}: the range is empty (B must exceed A)")
+    return bounds
 
 
 def _object_mesh(header: dict) -> Any | None:
@@ -107,18 +140,140 @@ def _object_mesh(header: dict) -> Any | None:
         return None
 
 
+def _foxglove_row(d: dict) -> tuple[float, ...] | None:
+    """(tx, ty, tz, qx, qy, qz, qw) of a foxglove Pose or FrameTransform (missing keys are 0,
+    foxglove's defaults; the quaternion is normalised when sent); None if a value is not a
+    number (a NaN the writer stored as null)."""
+    pos = d.get("position") or d.get("translation") or {}
+    rot = d.get("orientation") or d.get("rotation") or {}
+    try:
+        return (
+            float(pos.get("x", 0.0)),
+            float(pos.get("y", 0.0)),
+            float(pos.get("z", 0.0)),
+            float(rot.get("x", 0.0)),
+            float(rot.get("y", 0.0)),
+            float(rot.get("z", 0.0)),
+            float(rot.get("w", 0.0)),
+        )
+    except (TypeError, ValueError):
+        return None
+
+
+def _graspexp_row(d: Any) -> tuple[float, ...] | None:
+    """(tx, ty, tz, qx, qy, qz, qw) of a trial record's {position, quaternion (w, x, y, z)},
+    or None when it is not one."""
+    if not isinstance(d, dict):
+        return None
+    p, q = d.get("position"), d.get("quaternion")
+    if not (isinstance(p, list) and isinstance(q, list) and len(p) == 3 and len(q) == 4):
+        return None
+    try:
+        x, y, z = (float(v) for v in p)
+        qw, qx, qy, qz = (float(v) for v in q)
+        return (x, y, z, qx, qy, qz, qw)
+    except (TypeError, ValueError):
+        return None
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class _Rows:
+    """One entity's rows of one archetype awaiting send_columns, in log order: times
+    (sim_time ns, wall_time UNIX ns, trial) and one value per row."""
+
+    __slots__ = ("times", "values")
+
+    def __init__(self) -> None:
+        self.times: list[tuple[int, int, int]] = []
+        self.values: list[Any] = []
+
+
+class _Columns:
+    """Per-entity column buffers sent with `RecordingStream.send_columns`.
+
+    Kinds: "scalar" (float), "transform" ((tx, ty, tz, qx, qy, qz, qw), sent as Transform3D
+    translation + unit quaternion; an all-zero quaternion is the identity, as in
+    graspexp.log.pose_from_foxglove), "strip" ((k, 3) points: one line strip per row) and
+    "text" ((text, level)).
+    """
+
+    def __init__(self, rec: Any, chunk_rows: int = CHUNK_ROWS) -> None:
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rec
+        self.chunk_rows = max(1, int(chunk_rows))
+        self._rows: dict[tuple[str, str], _Rows] = {}
+        self.sent_rows = 0
+
+    def add(self, kind: str, entity: str, time: tuple[int, int, int], value: Any) -> None:
+        rows = self._rows.get((kind, entity))
+        if rows is None:
+            rows = self._rows[(kind, entity)] = _Rows()
+        rows.times.append(time)
+        rows.values.append(value)
+        if len(rows.times) >= self.chunk_rows:
+            self._send(kind, entity, rows)
+
+    def flush(self) -> None:
+        for (kind, entity), rows in self._rows.items():
+            if rows.times:
+                self._send(kind, entity, rows)
+
+    def send_now(self, entity: str, time: tuple[int, int, int], columns: Any) -> None:
+        """Send one row of ready-made `columns` at `time`, bypassing the buffers."""
+        self._emit(entity, np.array([time], dtype=np.int64), columns)
+
+    def _send(self, kind: str, entity: str, rows: _Rows) -> None:
+        rr = self.rr
+        values = rows.values
+        if kind == "scalar":
+            columns = rr.Scalars.columns(scalars=np.array(values, dtype=np.float64))
+        elif kind == "transform":
+            tq = np.array(values, dtype=np.float64).reshape(-1, 7)
+            q = tq[:, 3:]
+            norm = np.linalg.norm(q, axis=1, keepdims=True)
+            q = np.where(norm > 0.0, q / np.where(norm > 0.0, norm, 1.0), [0.0, 0.0, 0.0, 1.0])
+            columns = rr.Transform3D.columns(translation=tq[:, :3], quaternion=q)
+        elif kind == "strip":
+            same = len({len(v) for v in values}) == 1  # one (n, k, 3) array converts fastest
+            columns = rr.LineStrips3D.columns(strips=np.stack(values) if same else values)
+        elif kind == "text":
+            columns = rr.TextLog.columns(text=[v[0] for v in values], level=[v[1] for v in values])
+        else:  # pragma: no cover - the converter only adds the kinds above
+            raise ValueError(f"unknown column kind {kind!r}")
+        self._emit(entity, np.array(rows.times, dtype=np.int64).reshape(-1, 3), columns)
+        rows.times = []
+        rows.values = []
+
+    def _emit(self, entity: str, times: np.ndarray, columns: Any) -> None:
+        """send_columns on the three timelines; times (n, 3): sim ns, wall UNIX ns, trial."""
+        rr = self.rr
+        indexes = [
+            rr.TimeColumn("sim_time", duration=times[:, 0].astype("timedelta64[ns]")),
+            rr.TimeColumn("wall_time", timestamp=times[:, 1].astype("datetime64[ns]")),
+            rr.TimeColumn("trial", sequence=times[:, 2]),
+        ]
+        self.rec.send_columns(entity, indexes, columns)
+        self.sent_rows += len(times)
+
+
 class _Converter:
-    def __init__(self, rec: Any, header: dict, trial_starts: list[tuple[int, int]]) -> None:
+    """Turns log messages into rows of `_Columns` (and images logged directly)."""
+
+    def __init__(self, rec: Any, header: dict, chunk_rows: int = CHUNK_ROWS) -> None:
         import rerun as rr
 
         self.rr = rr
         self.rec = rec
         self.header = header
-        self._starts = [s for s, _ in trial_starts]
-        self._indices = [i for _, i in trial_starts]
+        self.columns = _Columns(rec, chunk_rows)
         self.counts = {"s": 0, "e_r": 0, "e_p": 0, "ignored": 0}
         self.skipped: dict[str, int] = {}
-        self._styled: set[str] = set()
+        self._static: set[str] = set()
 
     # ---------------------------------------------------------------- static scene
 
@@ -166,163 +321,209 @@ class _Converter:
             static=True,
         )
 
+    def _once(self, entity: str, make: Callable[[], Any]) -> None:
+        """Log the static archetype `make()` on `entity` the first time (axes, plot styles)."""
+        if entity not in self._static:
+            self._static.add(entity)
+            self.rec.log(entity, make(), static=True)
+
+    def _axes(self, entity: str) -> None:
+        self._once(entity, lambda: self.rr.TransformAxes3D(AXIS_LENGTH))
+
     def _series_style(self, name: str) -> None:
         """x, y, z colours and names for the plot `ft/NAME`, once."""
-        if name in self._styled:
+        if f"ft/{name}" in self._static:
             return
-        self._styled.add(name)
+        self._static.add(f"ft/{name}")
         colors = ([230, 60, 60], [60, 180, 60], [60, 90, 230])
         for axis, color in zip("xyz", colors, strict=True):
-            self.rec.log(
-                f"ft/{name}/{axis}", self.rr.SeriesLines(colors=[color], names=[axis]), static=True
-            )
+            style = self.rr.SeriesLines(colors=[color], names=[axis])
+            self.rec.log(f"ft/{name}/{axis}", style, static=True)
 
     # ---------------------------------------------------------------- messages
 
-    def trial_of(self, msg: LogMessage) -> int:
-        data = msg.data if isinstance(msg.data, dict) else {}
-        if isinstance(data.get("trial"), int):
-            return data["trial"]
-        k = bisect.bisect_right(self._starts, msg.log_time) - 1
-        return self._indices[k] if k >= 0 else 0
+    def count(self, record: dict) -> None:
+        """Add a trial record's outcome to the running counts."""
+        outcome = record.get("outcome")
+        if outcome in self.counts:
+            self.counts[outcome] += 1
 
-    def message(self, msg: LogMessage) -> None:
-        rr, rec = self.rr, self.rec
-        rec.set_time("sim_time", duration=msg.log_time / 1e9)
-        rec.set_time("wall_time", timestamp=msg.publish_time / 1e9)
-        rec.set_time("trial", sequence=self.trial_of(msg))
+    def message(self, msg: LogMessage, trial: int) -> None:
+        """Convert one message; `trial` is its block's index (used when the message has no
+        `trial` field)."""
         d = msg.data
         topic = msg.topic
         if not isinstance(d, dict):
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
             return
+        own = d.get("trial")
+        if isinstance(own, int) and not isinstance(own, bool):
+            trial = own
+        t = (msg.log_time, msg.publish_time, trial)
+        add = self.columns.add
         if topic == TF_TOPIC:
-            self._transforms(d.get("transforms") or [])
-        elif topic.startswith(POSE_TOPIC_PREFIX):
-            name = topic[len(POSE_TOPIC_PREFIX) :]
-            entity = OBJECT_FRAMES.get(name, f"world/pose/{name}")
-            self._pose(
-                entity,
-                pose_from_foxglove(d.get("pose") or {}),
-                axes=entity.startswith("world/pose/"),
-            )
-        elif msg.schema == "foxglove.CompressedImage":
-            import base64
-
-            camera = topic.strip("/").split("/")[1] if topic.count("/") >= 2 else "image"
-            fmt = str(d.get("format", "png")).lower()
-            media = "image/jpeg" if fmt in ("jpeg", "jpg") else f"image/{fmt}"
-            rec.log(
-                f"cameras/{camera}",
-                rr.EncodedImage(contents=base64.b64decode(d.get("data", "")), media_type=media),
-            )
-        elif topic == FT_TOPIC:
-            for name in ("force", "torque", "residual_force", "residual_torque"):
-                values = d.get(name)
-                if values:
-                    self._series_style(name)
-                for axis, v in zip("xyz", values or [], strict=False):
-                    self._scalar(f"ft/{name}/{axis}", v)
-            if d.get("collision"):
-                rec.log("fsm", rr.TextLog("F/T collision", level=rr.TextLogLevel.WARN))
-        elif topic == GRIPPER_TOPIC:
-            self._scalar("gripper/gap", d.get("gap"))
-            self._scalar("gripper/command", d.get("command"))
+            self._transforms(t, d.get("transforms") or [])
         elif topic == JOINTS_TOPIC:
             positions = d.get("positions") or []
             names = d.get("names") or [f"joint{i + 1}" for i in range(len(positions))]
             for name, v in zip(names, positions, strict=False):
-                self._scalar(f"joints/{name}", v)
+                if _is_number(v):
+                    add("scalar", f"joints/{name}", t, v)
+        elif topic == FT_TOPIC:
+            for name in FT_FIELDS:
+                values = d.get(name)
+                if not values:
+                    continue
+                self._series_style(name)
+                for axis, v in zip("xyz", values, strict=False):
+                    if _is_number(v):
+                        add("scalar", f"ft/{name}/{axis}", t, v)
+            if d.get("collision"):
+                add("text", "fsm", t, ("F/T collision", "WARN"))
+        elif topic == GRIPPER_TOPIC:
+            for name in ("gap", "command"):
+                if _is_number(d.get(name)):
+                    add("scalar", f"gripper/{name}", t, d[name])
+        elif topic.startswith(POSE_TOPIC_PREFIX):
+            name = topic[len(POSE_TOPIC_PREFIX) :]
+            entity = OBJECT_FRAMES.get(name, f"world/pose/{name}")
+            row = _foxglove_row(d.get("pose") or {})
+            if row is not None:
+                add("transform", entity, t, row)
+            if entity.startswith("world/pose/"):
+                self._axes(entity)
+        elif msg.schema == "foxglove.CompressedImage":
+            self._image(t, topic, d)
         elif topic == STATE_TOPIC:
-            ok = d.get("event") == "ok"
+            level = "INFO" if d.get("event") == "ok" else "WARN"
             text = (
                 f"trial {d.get('trial')}: {d.get('state')} --{d.get('event')}--> "
                 f"{d.get('next_state')}"
             )
-            level = rr.TextLogLevel.INFO if ok else rr.TextLogLevel.WARN
-            rec.log("fsm", rr.TextLog(text, level=level))
+            add("text", "fsm", t, (text, level))
         elif topic == PLAN_TOPIC:
             status = d.get("status")
-            level = rr.TextLogLevel.INFO if status == "ok" else rr.TextLogLevel.WARN
+            level = "INFO" if status == "ok" else "WARN"
             extra = f" in {d['planning_s']:.3f} s" if isinstance(d.get("planning_s"), float) else ""
-            rec.log(
-                "plan", rr.TextLog(f"trial {d.get('trial')}: plan {status}{extra}", level=level)
-            )
+            add("text", "plan", t, (f"trial {d.get('trial')}: plan {status}{extra}", level))
         elif topic == TRIAL_TOPIC:
-            self._trial(d)
+            self._trial(t, d)
         elif topic == TEXT_TOPIC:
-            level = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
-            rec.log(
-                "log",
-                rr.TextLog(str(d.get("message", "")), level=level.get(d.get("level"), "INFO")),
-            )
+            level = TEXT_LEVELS.get(d.get("level"), "INFO")
+            add("text", "log", t, (str(d.get("message", "")), level))
         else:
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
 
-    def _scalar(self, entity: str, value: Any) -> None:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            self.rec.log(entity, self.rr.Scalars(float(value)))
-
-    def _pose(self, entity: str, pose: Pose, axes: bool = False) -> None:
-        rr = self.rr
-        self.rec.log(
-            entity,
-            rr.Transform3D(
-                translation=np.asarray(pose.position, dtype=float),
-                quaternion=rr.Quaternion(xyzw=_xyzw(pose)),
-            ),
-        )
-        if axes:
-            self.rec.log(entity, rr.TransformAxes3D(AXIS_LENGTH))
-
-    def _transforms(self, transforms: list[dict]) -> None:
+    def _transforms(self, t: tuple[int, int, int], transforms: list[dict]) -> None:
+        add = self.columns.add
         links = []
         for tf in transforms:
             child = str(tf.get("child_frame_id", ""))
             if not child:
                 continue
-            pose = pose_from_foxglove(tf)
+            row = _foxglove_row(tf)
             if child in OBJECT_FRAMES:
-                self._pose(OBJECT_FRAMES[child], pose)
-            else:
-                entity = "world/robot/" + child.replace("/", "_")
-                self._pose(entity, pose, axes=True)
-                links.append(np.asarray(pose.position, dtype=float))
+                if row is not None:
+                    add("transform", OBJECT_FRAMES[child], t, row)
+                continue
+            entity = "world/robot/" + child.replace("/", "_")
+            self._axes(entity)
+            if row is not None:
+                add("transform", entity, t, row)
+                links.append(row[:3])
         if len(links) >= 2:
-            self.rec.log(
+            add("strip", "world/robot/skeleton", t, np.array(links))
+            self._once(
                 "world/robot/skeleton",
-                self.rr.LineStrips3D([np.array(links)], colors=[[150, 150, 150]]),
+                lambda: self.rr.LineStrips3D.from_fields(colors=[[150, 150, 150]]),
             )
 
-    def _trial(self, d: dict) -> None:
-        rr, rec = self.rr, self.rec
+    def _image(self, t: tuple[int, int, int], topic: str, d: dict) -> None:
+        """One image, sent at once (images are large: not worth buffering)."""
+        camera = topic.strip("/").split("/")[1] if topic.count("/") >= 2 else "image"
+        fmt = str(d.get("format", "png")).lower()
+        media = "image/jpeg" if fmt in ("jpeg", "jpg") else f"image/{fmt}"
+        blob = base64.b64decode(d.get("data", ""))
+        self.columns.send_now(
+            f"cameras/{camera}", t, self.rr.EncodedImage.columns(blob=[blob], media_type=[media])
+        )
+
+    def _trial(self, t: tuple[int, int, int], d: dict) -> None:
+        add = self.columns.add
+        self.count(d)
         outcome = d.get("outcome")
-        if outcome in self.counts:
-            self.counts[outcome] += 1
         for k, n in self.counts.items():
-            rec.log(f"counts/{k}", rr.Scalars(float(n)))
-        level = {"s": rr.TextLogLevel.INFO, "ignored": rr.TextLogLevel.DEBUG}.get(
-            outcome, rr.TextLogLevel.WARN
-        )
+            add("scalar", f"counts/{k}", t, float(n))
+        level = {"s": "INFO", "ignored": "DEBUG"}.get(outcome, "WARN")
         dv = d.get("density_value")
-        dv_text = f", density {dv:.3g}" if isinstance(dv, (int, float)) else ""
-        rec.log(
-            "trials",
-            rr.TextLog(
-                f"trial {d.get('trial')}: {outcome} ({d.get('reason')}){dv_text}", level=level
-            ),
-        )
+        dv_text = f", density {dv:.3g}" if _is_number(dv) else ""
+        text = f"trial {d.get('trial')}: {outcome} ({d.get('reason')}){dv_text}"
+        add("text", "trials", t, (text, level))
         for name, entity in (
             ("object_to_world_true", "world/object/true"),
             ("object_to_world_estimated", "world/object/estimated"),
             ("grasp_in_world", "world/grasp"),
         ):
-            value = d.get(name)
-            if isinstance(value, dict):
-                try:
-                    self._pose(entity, Pose.from_dict(value))
-                except (KeyError, ValueError):
-                    pass
+            row = _graspexp_row(d.get(name))
+            if row is not None:
+                add("transform", entity, t, row)
+
+
+def _trial_index(msg: LogMessage) -> int | None:
+    d = msg.data
+    if isinstance(d, dict):
+        k = d.get("trial")
+        if isinstance(k, int) and not isinstance(k, bool):
+            return k
+    return None
+
+
+def _in_range(k: int, trials: TrialRange | None) -> bool:
+    if trials is None:
+        return True
+    start, stop = trials
+    return (start is None or k >= start) and (stop is None or k < stop)
+
+
+def convert(
+    messages: Iterable[LogMessage],
+    converter: _Converter,
+    trials: TrialRange | None = None,
+) -> tuple[int, int]:
+    """Feed a log's messages (file order) to `converter`, one trial block at a time: the
+    messages up to and including a /graspexp/trial record take its index; those after the last
+    record (the trial in flight when a run stopped) take the first `trial` field among them,
+    else the last record's index. Only blocks whose index is in `trials` are converted, but
+    every record counts towards the running counts. Returns (messages, trial records)
+    converted; the caller flushes the converter's columns."""
+    n_messages = n_trials = 0
+    block: list[LogMessage] = []
+    last = 0
+
+    def emit(k: int) -> None:
+        nonlocal n_messages
+        if _in_range(k, trials):
+            for m in block:
+                converter.message(m, k)
+            n_messages += len(block)
+        elif block[-1].topic == TRIAL_TOPIC:
+            converter.count(block[-1].data)
+        block.clear()
+
+    for msg in messages:
+        block.append(msg)
+        if msg.topic != TRIAL_TOPIC:
+            continue
+        k = _trial_index(msg)
+        if k is None:  # an undecodable record: scan() reports the damage here
+            block.pop()
+            break
+        n_trials += _in_range(k, trials)
+        last = k
+        emit(k)
+    if block:
+        emit(next((k for m in block if (k := _trial_index(m)) is not None), last))
+    return n_messages, n_trials
 
 
 def replay(
@@ -331,15 +532,21 @@ def replay(
     *,
     spawn: bool = False,
     mesh: bool = True,
+    trials: TrialRange | str | None = None,
+    chunk_rows: int = CHUNK_ROWS,
 ) -> ReplaySummary:
     """Convert a graspexp MCAP log to Rerun: write `out` (.rrd; written to a temporary file and
     renamed when complete) and/or spawn a viewer. With neither, out = LOG with suffix .rrd.
 
     mesh: draw the object's mesh when graspexp.objects can load the header's object.
+    trials: only the trials with index in [start, stop) (a TrialRange or "A:B" text).
+    chunk_rows: rows each entity buffers before they are sent (bounds memory).
     LogError for a missing, non-MCAP or non-graspexp log (one without a run header).
     """
     import rerun as rr
 
+    if isinstance(trials, str):
+        trials = parse_trial_range(trials)
     log_path = Path(log_path)
     info = scan(log_path)
     if info.header is None:
@@ -358,17 +565,15 @@ def replay(
         tmp = out.with_name(out.name + ".tmp")
         rec.save(tmp)
     rec.send_recording_name(f"{info.header.get('object', '?')} {info.header.get('mode', '')}")
-    starts = sorted((round(float(t.get("t_start_s", 0.0)) * 1e9), t["trial"]) for t in info.trials)
-    conv = _Converter(rec, info.header, starts)
+    conv = _Converter(rec, info.header, chunk_rows)
     object_mesh = _object_mesh(info.header) if mesh else None
     conv.static_scene(object_mesh)
-    summary = ReplaySummary(trials=len(info.trials), out=out, damage=info.damage)
+    summary = ReplaySummary(out=out, damage=info.damage)
     if mesh and object_mesh is None:
         summary.notes.append(f"no mesh for object {info.header.get('object')!r}: drawing axes")
     try:
-        for msg in read_messages(log_path):
-            conv.message(msg)
-            summary.messages += 1
+        summary.messages, summary.trials = convert(read_messages(log_path), conv, trials)
+        conv.columns.flush()
         rec.flush()
     except BaseException:
         rec.disconnect()
@@ -378,5 +583,8 @@ def replay(
     rec.disconnect()
     if tmp is not None:
         os.replace(tmp, out)
+    if trials is not None and summary.trials == 0:
+        a, b = ("" if v is None else v for v in trials)
+        summary.notes.append(f"no trial of the log is in --trials {a}:{b}")
     summary.skipped = conv.skipped
     return summary

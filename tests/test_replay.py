@@ -1,4 +1,5 @@
-"""Replay: a synthetic log converted to .rrd that `rerun rrd verify` accepts; bad inputs."""
+"""Replay: a synthetic log converted to .rrd that `rerun rrd verify` accepts, with the values
+read back from the recording; trial slices, chunking, damaged logs and bad inputs."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 from graspexp import replay as replay_mod
-from graspexp.errors import LogError
+from graspexp.errors import GraspexpError, LogError
 from graspexp.log import RunLog, TrialLog, scan
 from graspexp.se3 import Pose, axis_angle_to_quat
 
@@ -28,9 +29,10 @@ def rerun_cli() -> str:
     return exe
 
 
-def synthetic_log(path: Path, n: int = 3) -> None:
-    """n trials with links, object (true, estimated), grasp, F/T, gap, joints, plan, image."""
-    with RunLog(path, HEADER) as log:
+def synthetic_log(path: Path, n: int = 3, chunk_size: int = 512 * 1024) -> None:
+    """n trials with links, object (true, estimated), grasp, F/T, gap, joints, plan, image;
+    chunk_size: the MCAP chunk size in bytes (small: a trial spans several chunks)."""
+    with RunLog(path, HEADER, chunk_size=chunk_size) as log:
         for i in range(n):
             tl = TrialLog(i)
             obj = Pose(np.array([0.45, 0.0, 0.01]), axis_angle_to_quat(np.array([0, 0, 1.0]), i))
@@ -74,6 +76,44 @@ def synthetic_log(path: Path, n: int = 3) -> None:
                     "wall_s": 0.1,
                 },
             )
+
+
+def recorded_rows(rrd: Path) -> dict[str, list[dict]]:
+    """Temporal rows of a recording by entity path, sorted by (sim_time, trial): each row a dict
+    of the times (sim_time in ns, trial) and component values (e.g. "Scalars:scalars": [0.2])."""
+    import pyarrow as pa
+    import rerun as rr
+
+    rows: dict[str, list[dict]] = {}
+    for chunk in rr.chunk.RrdReader(rrd).stream():
+        if chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        cols = {}
+        for name in batch.schema.names:
+            if name.startswith("rerun.controls"):
+                continue
+            col = batch.column(name)
+            if pa.types.is_duration(col.type) or pa.types.is_timestamp(col.type):
+                col = col.cast(pa.int64())
+            cols[name] = col.to_pylist()
+        for i in range(chunk.num_rows):
+            rows.setdefault(chunk.entity_path, []).append({k: v[i] for k, v in cols.items()})
+    for entity_rows in rows.values():
+        entity_rows.sort(key=lambda r: (r["sim_time"], r["trial"]))
+    return rows
+
+
+def static_components(rrd: Path) -> dict[str, set[str]]:
+    """Component names logged statically, by entity path."""
+    import rerun as rr
+
+    out: dict[str, set[str]] = {}
+    for chunk in rr.chunk.RrdReader(rrd).stream():
+        if chunk.is_static:
+            names = chunk.to_record_batch().schema.names
+            out.setdefault(chunk.entity_path, set()).update(names)
+    return out
 
 
 def entity_paths(rrd: Path) -> set[str]:
@@ -179,3 +219,145 @@ def test_cli_replay(tmp_path):
     res = subprocess.run([str(graspexp), "replay", str(bad)], capture_output=True, text=True)
     assert res.returncode == 2
     assert res.stderr.strip() == f"error: {bad}: not an MCAP file"
+
+
+def test_cli_replay_trials(tmp_path, monkeypatch, capsys):
+    from graspexp import cli
+
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log, n=2)
+    out = tmp_path / "s.rrd"
+    monkeypatch.setattr(
+        sys, "argv", ["graspexp", "replay", str(log), "--trials", "1:", "--out", str(out)]
+    )
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    assert exc.value.code in (0, None)
+    assert "of 1 trials" in capsys.readouterr().out
+    assert {r["trial"] for r in recorded_rows(out)["/trials"]} == {1}
+    monkeypatch.setattr(sys, "argv", ["graspexp", "replay", str(log), "--trials", "x"])
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().startswith("error: --trials 'x': expected A:B")
+
+
+def at(rows: list[dict], sim_ns: int) -> dict:
+    (row,) = [r for r in rows if r["sim_time"] == sim_ns]
+    return row
+
+
+def test_replay_values_on_the_log_timeline(tmp_path):
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log)
+    out = tmp_path / "replay.rrd"
+    replay_mod.replay(log, out)
+    rows = recorded_rows(out)
+    starts = {t["trial"]: round(t["t_start_s"] * 1e9) for t in scan(log).trials}
+    ends = {t["trial"]: round((t["t_start_s"] + t["sim_s"]) * 1e9) for t in scan(log).trials}
+    k, i = 2, 1  # the third motion sample (t = 0.5 s) of trial 1
+    t = starts[i] + 500_000_000
+    joint = at(rows["/joints/joint3"], t)
+    assert joint["trial"] == i and joint["Scalars:scalars"] == pytest.approx([0.1 * k])
+    assert len(rows["/joints/joint3"]) == 3 * 5
+    assert at(rows["/gripper/gap"], t)["Scalars:scalars"] == pytest.approx([0.08 - 0.015 * k])
+    assert at(rows["/ft/force/z"], t)["Scalars:scalars"] == pytest.approx([-2.0 - k])
+    assert at(rows["/ft/residual_force/z"], t)["Scalars:scalars"] == pytest.approx([0.1 * k])
+    assert "/gripper/command" not in rows  # logged as null: no rows
+    # A /tf link (a message without a trial field) takes its trial's index; identity rotation.
+    link = at(rows["/world/robot/link2"], t)
+    assert link["trial"] == i
+    assert link["Transform3D:translation"][0] == pytest.approx([0.1, 0.0, 0.2 + 0.01 * k])
+    assert link["Transform3D:quaternion"][0] == pytest.approx([0.0, 0.0, 0.0, 1.0])
+    strip = np.array(at(rows["/world/robot/skeleton"], t)["LineStrips3D:strips"][0])
+    assert strip.shape == (6, 3)
+    assert strip[:, 2] == pytest.approx([0.1 * j + 0.01 * k for j in range(1, 7)])
+    # The object's true pose: yaw i about z, as (x, y, z, w); from /tf, the pose topic and the
+    # trial record, in that order on the timeline.
+    true_rows = rows["/world/object/true"]
+    assert next(r["sim_time"] for r in true_rows if r["trial"] == i) == starts[i]
+    q_xyzw = [0.0, 0.0, np.sin(i / 2), np.cos(i / 2)]
+    record_pose = at(true_rows, ends[i])
+    assert record_pose["Transform3D:translation"][0] == pytest.approx([0.45, 0.0, 0.01])
+    assert record_pose["Transform3D:quaternion"][0] == pytest.approx(q_xyzw, abs=1e-6)
+    est = at(rows["/world/object/estimated"], starts[i])
+    assert est["Transform3D:translation"][0] == pytest.approx([0.454, -0.003, 0.01])
+    # Text: the trial's outcome, FSM transitions, the plan; running counts per record.
+    trials = rows["/trials"]
+    assert [r["trial"] for r in trials] == [0, 1, 2]
+    assert trials[1]["TextLog:text"] == ["trial 1: e_r (void_grasp), density 0.5"]
+    assert trials[1]["TextLog:level"] == ["WARN"] and trials[0]["TextLog:level"] == ["INFO"]
+    assert [r["sim_time"] for r in trials] == [ends[j] for j in range(3)]
+    fsm = [r["TextLog:text"][0] for r in rows["/fsm"] if r["trial"] == 1]
+    assert fsm == [
+        "trial 1: estimate_pose --ok--> sample_grasp",
+        "trial 1: sample_grasp --ok--> plan",
+        "trial 1: close --void--> void_grasp",
+    ]
+    assert rows["/plan"][0]["TextLog:text"] == ["trial 0: plan ok in 0.050 s"]
+    assert [r["Scalars:scalars"][0] for r in rows["/counts/s"]] == [1, 1, 2]
+    assert [r["Scalars:scalars"][0] for r in rows["/counts/e_r"]] == [0, 1, 1]
+    assert [r["trial"] for r in rows["/cameras/stereo_left"]] == [0, 1, 2]
+    assert rows["/log"][0]["TextLog:text"] == ["done"]
+    # Every temporal row has the three timelines.
+    for entity, entity_rows in rows.items():
+        assert {"sim_time", "wall_time", "trial"} <= set(entity_rows[0]), entity
+    statics = static_components(out)
+    assert "TransformAxes3D:axis_length" in statics["/world/robot/link4"]
+    assert "SeriesLines:colors" in statics["/ft/torque/x"]
+
+
+def test_chunking_does_not_change_the_recording(tmp_path):
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log)
+    one = recorded_rows(replay_mod.replay(log, tmp_path / "a.rrd", chunk_rows=1).out)
+    big = recorded_rows(replay_mod.replay(log, tmp_path / "b.rrd", chunk_rows=10_000).out)
+    assert one == big and len(one["/world/robot/link1"]) == 15
+
+
+def test_replay_a_slice_of_trials(tmp_path):
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log, n=4)
+    out = tmp_path / "slice.rrd"
+    summary = replay_mod.replay(log, out, trials="1:3")
+    assert summary.trials == 2
+    res = subprocess.run([rerun_cli(), "rrd", "verify", str(out)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    rows = recorded_rows(out)
+    for entity in ("/joints/joint1", "/world/robot/link1", "/trials", "/fsm"):
+        assert {r["trial"] for r in rows[entity]} == {1, 2}, entity
+    # The running counts include the skipped trial 0 (s): after trial 1 (e_r) s = 1, e_r = 1.
+    assert [r["Scalars:scalars"][0] for r in rows["/counts/s"]] == [1, 2]
+    assert [r["Scalars:scalars"][0] for r in rows["/counts/e_r"]] == [1, 1]
+    empty = replay_mod.replay(log, tmp_path / "none.rrd", trials="10:")
+    assert empty.trials == 0 and empty.messages == 0
+    assert any("no trial of the log is in --trials 10:" in line for line in empty.lines())
+
+
+def test_parse_trial_range():
+    parse = replay_mod.parse_trial_range
+    assert parse("3:10") == (3, 10)
+    assert parse("3:") == (3, None) and parse(":7") == (None, 7) and parse("5") == (5, 6)
+    for bad in ("a:b", "1:2:3", "-1:4", "5:5", "7:3", ""):
+        with pytest.raises(GraspexpError, match="--trials"):
+            parse(bad)
+
+
+def test_a_damaged_logs_trial_in_flight_keeps_its_index(tmp_path):
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log, n=3, chunk_size=2048)  # a trial spans several chunks
+    data = log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    kept = None
+    for size in range(len(data) - 500, len(data) // 3, -500):  # cut inside the last trial
+        cut.write_bytes(data[:size])
+        info = scan(cut)
+        if len(info.trials) == 2 and info.messages > info.last_trial_message + 5:
+            kept = info
+            break
+    assert kept is not None, "no cut leaves part of the last trial"
+    rows = recorded_rows(replay_mod.replay(cut, tmp_path / "cut.rrd").out)
+    assert {r["trial"] for r in rows["/trials"]} == {0, 1}
+    in_flight = {r["trial"] for r in rows["/joints/joint1"]} - {0, 1}
+    assert in_flight == {2}
+    assert {r["trial"] for r in rows["/world/robot/link1"]} <= {0, 1, 2}
