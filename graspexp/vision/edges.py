@@ -132,11 +132,19 @@ class Descriptors(NamedTuple):
             return cls(z["positions"], z["tangents"], z["colours"])
 
 
-def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float | None = None):
+def _bilinear(
+    img: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    scale: float | None = None,
+    root: bool = False,
+):
     """img (h, w) or (h, w, c) sampled at float coordinates (n,), clamped to the border.
 
     With `scale`, the gathered values are first converted to float32 and multiplied by it
-    (the same as sampling img.astype(float32) * scale, without converting the whole image)."""
+    (the same as sampling img.astype(float32) * scale, without converting the whole image);
+    with `root`, they are converted to float32 and square-rooted (sampling the float32 square
+    root of an image of squared magnitudes)."""
     h, w = img.shape[:2]
     x = np.clip(x, 0.0, w - 1.001)
     y = np.clip(y, 0.0, h - 1.001)
@@ -152,38 +160,46 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float | None
     a, b, c, d = flat[i], flat[i + 1], flat[i + w], flat[i + w + 1]
     if scale is not None:
         a, b, c, d = (v.astype(np.float32) * scale for v in (a, b, c, d))
+    elif root:
+        a, b, c, d = (np.sqrt(v.astype(np.float32)) for v in (a, b, c, d))
     return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
-def _colour_gradient(image: np.ndarray, depth: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel, the Sobel gradient (gx, gy) of the colour channel where it is strongest (a
-    red object on a grey-green floor can have no contrast in grey); ties go to the first
-    channel. Magnitudes are compared squared, exactly (int32 for CV_16S)."""
-    planes = cv2.split(image)
-    gx = [cv2.Sobel(c, depth, 1, 0, ksize=3) for c in planes]
-    gy = [cv2.Sobel(c, depth, 0, 1, ksize=3) for c in planes]
-    if depth == cv2.CV_16S:
-        sq = [
-            cv2.add(cv2.multiply(a, a, dtype=cv2.CV_32S), cv2.multiply(b, b, dtype=cv2.CV_32S))
-            for a, b in zip(gx, gy, strict=True)
-        ]
-    else:
-        sq = [a * a + b * b for a, b in zip(gx, gy, strict=True)]
-    m0, m1, m2 = sq
-    c1 = (m1 > m0) & (m1 >= m2)
-    c2 = (m2 > m0) & (m2 > m1)
-    ox = np.where(c2, gx[2], np.where(c1, gx[1], gx[0]))
-    oy = np.where(c2, gy[2], np.where(c1, gy[1], gy[0]))
-    return ox, oy
+class _Gradient(NamedTuple):
+    """Sobel gradient (3 x 3) of an RGB image, each channel: gx, gy (h, w, 3) int16, and per
+    pixel the squared magnitude of the strongest channel, sq (h, w) int32 (exact integers)."""
+
+    gx: np.ndarray
+    gy: np.ndarray
+    sq: np.ndarray
+
+    def at(self, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """gx, gy (n,) float32 of the channel where the gradient is strongest at pixels
+        (ys, xs) (a red object on a grey-green floor can have no contrast in grey; ties go to
+        the first channel), and the magnitude (n,) float32."""
+        gx = self.gx[ys, xs].astype(np.int32)
+        gy = self.gy[ys, xs].astype(np.int32)
+        k = np.argmax(gx * gx + gy * gy, axis=1)  # the first of equal maxima
+        rows = np.arange(len(k))
+        mag = np.sqrt(self.sq[ys, xs].astype(np.float32))
+        return gx[rows, k].astype(np.float32), gy[rows, k].astype(np.float32), mag
+
+
+def _colour_gradient(image: np.ndarray) -> _Gradient:
+    """The per-channel Sobel gradient of an RGB image (h, w, 3) uint8 (see `_Gradient`)."""
+    gx = cv2.Sobel(image, cv2.CV_16S, 1, 0, ksize=3)
+    gy = cv2.Sobel(image, cv2.CV_16S, 0, 1, ksize=3)
+    sq = cv2.add(cv2.multiply(gx, gx, dtype=cv2.CV_32S), cv2.multiply(gy, gy, dtype=cv2.CV_32S))
+    s0, s1, s2 = cv2.split(sq)
+    return _Gradient(gx, gy, cv2.max(cv2.max(s0, s1), s2))
 
 
 def _canny(image: np.ndarray, params: EdgeParams):
-    """Chain-filtered Canny mask (h, w) uint8 of the colour gradient, and the gradient of the
-    slightly blurred image gx, gy, |g| (float32) used for normals and sub-pixel positions."""
-    dx, dy = _colour_gradient(image, cv2.CV_16S)
-    edges = cv2.Canny(dx, dy, params.canny_low, params.canny_high, L2gradient=True)
-    gx, gy = _colour_gradient(cv2.GaussianBlur(image, (3, 3), 0), cv2.CV_32F)
-    mag = np.sqrt(gx * gx + gy * gy)
+    """Chain-filtered Canny mask (h, w) uint8 of the colour gradient (OpenCV's Canny of a
+    colour image takes, per pixel, the channel with the largest gradient), and the gradient of
+    the slightly blurred image (`_Gradient`) used for normals and sub-pixel positions."""
+    edges = cv2.Canny(image, params.canny_low, params.canny_high, L2gradient=True)
+    grad = _colour_gradient(cv2.GaussianBlur(image, (3, 3), 0))
     border = int(np.ceil(params.colour_offset_px)) + 2
     edges[:border] = 0
     edges[-border:] = 0
@@ -193,8 +209,10 @@ def _canny(image: np.ndarray, params: EdgeParams):
         _n_cc, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
         small = stats[:, cv2.CC_STAT_AREA] < params.min_chain
         small[0] = False
-        edges[small[labels]] = 0
-    return edges, gx, gy, mag
+        ys, xs = np.nonzero(edges)
+        drop = small[labels[ys, xs]]
+        edges[ys[drop], xs[drop]] = 0
+    return edges, grad
 
 
 def edge_mask(image: np.ndarray, params: EdgeParams = EdgeParams()) -> np.ndarray:
@@ -204,11 +222,9 @@ def edge_mask(image: np.ndarray, params: EdgeParams = EdgeParams()) -> np.ndarra
 
 def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_out=None) -> Edges2D:
     """Edge pixels of an RGB image (h, w, 3) uint8, with sub-pixel columns (see module doc)."""
-    edges, gx, gy, mag = _canny_out if _canny_out is not None else _canny(image, params)
+    edges, grad = _canny_out if _canny_out is not None else _canny(image, params)
     ys, xs = np.nonzero(edges)
-    ngx = gx[ys, xs]
-    ngy = gy[ys, xs]
-    m0 = mag[ys, xs]
+    ngx, ngy, m0 = grad.at(ys, xs)
     keep = m0 > 1e-3
     ys, xs, ngx, ngy, m0 = ys[keep], xs[keep], ngx[keep], ngy[keep], m0[keep]
     nx = ngx / m0
@@ -218,8 +234,8 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     ys, xs, nx, ny, m0 = ys[keep], xs[keep], nx[keep], ny[keep], m0[keep]
     xf = xs.astype(float)
     yf = ys.astype(float)
-    mp = _bilinear(mag, xf + nx, yf + ny)
-    mm = _bilinear(mag, xf - nx, yf - ny)
+    mp = _bilinear(grad.sq, xf + nx, yf + ny, root=True)
+    mm = _bilinear(grad.sq, xf - nx, yf - ny, root=True)
     denom = mp - 2.0 * m0 + mm
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(denom < -1e-6, 0.5 * (mm - mp) / denom, 0.0)
