@@ -39,7 +39,7 @@ from graspexp.vision.model import ViewModel
 
 __all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
 
-_KNN = 16  # neighbours per query of the whole model's tree (see _nearest_visible)
+_VIEW_SPACING = 1.0e3  # m between the views' copies of the model in the stacked tree
 
 
 @dataclass(frozen=True)
@@ -302,9 +302,13 @@ class PoseEstimator:
         self._trees: dict[tuple[int, bool], tuple[np.ndarray, cKDTree]] = {}
         self._sparse = False  # during the coarse stage: at most `coarse_points` per view
         self._cos_gate = np.cos(np.radians(params.max_tangent_deg))
-        self._model_tree = cKDTree(self.model.positions)
         few = vm.visible.sum(axis=0) < 3  # views that see almost nothing use the whole model
         self._vis_dense = vm.visible | few[None, :]
+        # Every view's dense visible model in one 4-D tree: (x, y, z, view x spacing); a query
+        # (x, y, z, v x spacing) within a gate far below the spacing finds only view v's points.
+        mi, vi = np.nonzero(self._vis_dense)
+        self._stack_index = mi
+        self._stack_tree = cKDTree(np.c_[self.model.positions[mi], vi * _VIEW_SPACING])
         self._centroids: dict[int, np.ndarray] = {}
 
     # -- the model seen from a pose ----------------------------------------------------------
@@ -455,24 +459,13 @@ class PoseEstimator:
         """Nearest model descriptor visible in view views[i] to each object-frame point
         local[i] (M, 3), within `gate`: distances (M,) (inf: none) and model indices (M,).
 
-        One query of the whole model for the `_KNN` nearest; the first visible one among them
-        is the answer, and points whose `_KNN` nearest are all within the gate yet unseen fall
-        back to the view's own tree (so the result is that of the per-view trees)."""
-        n = len(self.model)
-        dist, nb = self._model_tree.query(local, k=_KNN, distance_upper_bound=gate)
-        have = nb < n
-        vis = np.zeros(have.shape, bool)
-        vis[have] = self._vis_dense[nb[have], np.broadcast_to(views[:, None], have.shape)[have]]
-        first = np.argmax(vis, axis=1)
-        rows = np.arange(len(local))
-        found = vis[rows, first]
-        d = np.where(found, dist[rows, first], np.inf)
-        mi = np.where(found, nb[rows, first], 0)
-        for i in np.flatnonzero(~found & have[:, -1]):
-            idx, tree = self._visible(int(views[i]))
-            di, j = tree.query(local[i], distance_upper_bound=gate)
-            if np.isfinite(di):
-                d[i], mi[i] = di, idx[j]
+        One query of the stacked tree of all views' dense visible models (the same answer as
+        each view's own tree: the view coordinate differs by 0 within a view and by at least
+        `_VIEW_SPACING` across views)."""
+        q = np.c_[local, np.asarray(views, float) * _VIEW_SPACING]
+        d, j = self._stack_tree.query(q, distance_upper_bound=gate)
+        found = np.isfinite(d)
+        mi = np.where(found, self._stack_index[np.minimum(j, len(self._stack_index) - 1)], 0)
         return d, mi
 
     def _match_batch(self, rot: np.ndarray, tr: np.ndarray, scene: Descriptors, gate: float):
