@@ -39,7 +39,7 @@ from graspexp.vision.model import ViewModel
 
 __all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
 
-_VIEW_SPACING = 1.0e3  # m between the views' copies of the model in the stacked tree
+_VIEW_SPACING = 10.0  # m along x between the views' copies of the model in the stacked tree
 
 
 @dataclass(frozen=True)
@@ -120,6 +120,13 @@ def _rot_z(a: np.ndarray) -> np.ndarray:
     r[..., 1, 1] = c
     r[..., 2, 2] = 1.0
     return r
+
+
+def _shift(views: np.ndarray) -> np.ndarray:
+    """Offsets (n, 3) of the views' copies in the stacked tree: view v at (v x spacing, 0, 0)."""
+    out = np.zeros((len(views), 3))
+    out[:, 0] = np.asarray(views, float) * _VIEW_SPACING
+    return out
 
 
 def _turn(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -304,11 +311,12 @@ class PoseEstimator:
         self._cos_gate = np.cos(np.radians(params.max_tangent_deg))
         few = vm.visible.sum(axis=0) < 3  # views that see almost nothing use the whole model
         self._vis_dense = vm.visible | few[None, :]
-        # Every view's dense visible model in one 4-D tree: (x, y, z, view x spacing); a query
-        # (x, y, z, v x spacing) within a gate far below the spacing finds only view v's points.
+        # Every view's dense visible model in one tree, view v's copy moved by v x spacing
+        # along x: a query moved the same way, with a gate far below the spacing (object-frame
+        # points lie within metres of the origin), finds only view v's points.
         mi, vi = np.nonzero(self._vis_dense)
         self._stack_index = mi
-        self._stack_tree = cKDTree(np.c_[self.model.positions[mi], vi * _VIEW_SPACING])
+        self._stack_tree = cKDTree(self.model.positions[mi] + _shift(vi))
         self._centroids: dict[int, np.ndarray] = {}
 
     # -- the model seen from a pose ----------------------------------------------------------
@@ -459,11 +467,9 @@ class PoseEstimator:
         """Nearest model descriptor visible in view views[i] to each object-frame point
         local[i] (M, 3), within `gate`: distances (M,) (inf: none) and model indices (M,).
 
-        One query of the stacked tree of all views' dense visible models (the same answer as
-        each view's own tree: the view coordinate differs by 0 within a view and by at least
-        `_VIEW_SPACING` across views)."""
-        q = np.c_[local, np.asarray(views, float) * _VIEW_SPACING]
-        d, j = self._stack_tree.query(q, distance_upper_bound=gate)
+        One query of the stacked tree of all views' dense visible models: the answer of each
+        view's own tree (distances up to rounding, ~1e-13 m)."""
+        d, j = self._stack_tree.query(local + _shift(views), distance_upper_bound=gate)
         found = np.isfinite(d)
         mi = np.where(found, self._stack_index[np.minimum(j, len(self._stack_index) - 1)], 0)
         return d, mi
