@@ -146,3 +146,36 @@ def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images)
             fe1 = np.mean(np.all(d <= est.params.edge_tolerance_px, axis=1))
         assert fe[k] == pytest.approx(fe1)
     assert np.all((score >= 0) & (score <= fs * fm * fe + 1e-12)) and score[0] > 0
+
+
+def test_peak_bins_is_the_dense_histograms_argmax():
+    from graspexp.vision.pose import _peak_bins
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        h, bins = int(rng.integers(1, 12)), int(rng.integers(1, 40))
+        k = int(rng.integers(0, 150))
+        # few distinct bins per histogram, so that equal counts (ties) are common
+        flat = rng.integers(0, h, k) * bins + rng.integers(0, min(bins, 5), k)
+        dense = np.bincount(flat, minlength=h * bins).reshape(h, bins)
+        assert np.array_equal(_peak_bins(flat, h, bins), np.argmax(dense, axis=1))
+
+
+def test_stacked_tree_finds_the_nearest_visible_descriptor(setup):
+    """The one-query nearest visible model descriptor equals a brute-force search per view."""
+    _obj, _scene, _robot, perception = setup
+    est = perception.estimator
+    rng = np.random.default_rng(3)
+    model = est.model.positions
+    local = model[rng.integers(0, len(model), 400)] + rng.normal(0.0, 0.006, (400, 3))
+    views = rng.integers(0, est.vm.visible.shape[1], 400)
+    gate = 0.008
+    dist, mi = est._nearest_visible(local, views, gate)
+    for i in range(len(local)):
+        idx = np.flatnonzero(est._vis_dense[:, views[i]])
+        d = np.linalg.norm(model[idx] - local[i], axis=1)
+        j = int(np.argmin(d))
+        if d[j] < gate:
+            assert mi[i] == idx[j] and dist[i] == pytest.approx(d[j], abs=1e-9)
+        else:
+            assert not np.isfinite(dist[i])

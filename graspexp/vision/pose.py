@@ -129,6 +129,26 @@ def _shift(views: np.ndarray) -> np.ndarray:
     return out
 
 
+def _peak_bins(flat: np.ndarray, h: int, bins: int) -> np.ndarray:
+    """Per histogram of h (each of `bins` bins, votes flat (k,) = histogram x bins + bin), the
+    bin (h,) with the most votes, the first of equal ones (0 without votes): the argmax of
+    the dense (h, bins) histogram, from the sorted votes instead."""
+    peak = np.zeros(h, np.int64)
+    if len(flat) == 0:
+        return peak
+    v = np.sort(flat)
+    start = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])  # runs of equal votes: occupied bins
+    count = np.diff(np.r_[start, len(v)])
+    key = v[start]
+    hist = key // bins
+    first = np.flatnonzero(np.r_[True, hist[1:] != hist[:-1]])  # each histogram's first bin
+    most = np.maximum.reduceat(count, first)
+    top = np.flatnonzero(count == np.repeat(most, np.diff(np.r_[first, len(count)])))
+    lead = top[np.r_[True, hist[top][1:] != hist[top][:-1]]]  # the first top bin of each
+    peak[hist[lead]] = key[lead] - hist[lead] * bins
+    return peak
+
+
 def _turn(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vectors v (H, N, 3) turned by their rotations rot (H, 3, 3): rot[h] @ v[h, n]."""
     return np.matmul(v, rot.transpose(0, 2, 1))
@@ -518,12 +538,10 @@ class PoseEstimator:
         dxy = s[si, :2] - m[hh, ni, :2]  # (k, 2) candidate x, y of hypothesis hh
         lo = s[:, :2].min(0) - self.radius - 0.02
         nb = np.ceil((s[:, :2].max(0) + self.radius + 0.02 - lo) / p.vote_bin).astype(int)
-        ij = np.floor((dxy - lo) / p.vote_bin).astype(int)
-        inside = np.all((ij >= 0) & (ij < nb), axis=-1)
-        hh, dxy, ij = hh[inside], dxy[inside], ij[inside]
+        # Every vote lies in the histogram: |model xy| <= radius, 0.02 m margin on each side.
+        ij = np.floor((dxy - lo) / p.vote_bin).astype(np.int64)
         flat = (hh * nb[0] + ij[:, 0]) * nb[1] + ij[:, 1]
-        hist = np.bincount(flat, minlength=h * nb[0] * nb[1]).reshape(h, -1)
-        peak = np.argmax(hist, axis=1)
+        peak = _peak_bins(flat, h, int(nb[0] * nb[1]))
         pij = np.stack(np.unravel_index(peak, (nb[0], nb[1])), 1)
         centre = lo + (pij + 0.5) * p.vote_bin  # (H, 2)
         near = np.linalg.norm(dxy - centre[hh], axis=-1) < p.vote_bin
