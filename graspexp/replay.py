@@ -72,6 +72,7 @@ CHUNK_ROWS = 4096
 """Rows an entity buffers before they are sent as one Rerun chunk."""
 
 FT_FIELDS = ("force", "torque", "residual_force", "residual_torque")
+GRIPPER_ENTITIES = ("gripper/gap", "gripper/command")
 TEXT_LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARN", 4: "ERROR", 5: "CRITICAL"}
 """foxglove.Log levels as Rerun text log levels."""
 
@@ -180,6 +181,21 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _numbers(values: list, n: int) -> list:
+    """The first n values, each a number or None (a bool, text or null is no sample)."""
+    values = values[:n]
+    if all(type(v) is float or type(v) is int for v in values):
+        return values
+    return [v if _is_number(v) else None for v in values]
+
+
+def _unit_xyzw(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) (x, y, z, w); an all-zero one is the identity."""
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    unit = q / np.where(norm > 0.0, norm, 1.0)
+    return np.where(norm > 0.0, unit, np.array([0.0, 0.0, 0.0, 1.0]))
+
+
 class _Rows:
     """One entity's rows of one archetype awaiting send_columns, in log order: times
     (sim_time ns, wall_time UNIX ns, trial) and one value per row."""
@@ -194,10 +210,13 @@ class _Rows:
 class _Columns:
     """Per-entity column buffers sent with `RecordingStream.send_columns`.
 
-    Kinds: "scalar" (float), "transform" ((tx, ty, tz, qx, qy, qz, qw), sent as Transform3D
-    translation + unit quaternion; an all-zero quaternion is the identity, as in
-    graspexp.log.pose_from_foxglove), "strip" ((k, 3) points: one line strip per row) and
-    "text" ((text, level)).
+    Kinds of `add` (one entity): "scalar" (float), "transform" ((tx, ty, tz, qx, qy, qz, qw),
+    sent as Transform3D translation + unit quaternion; an all-zero quaternion is the identity,
+    as in graspexp.log.pose_from_foxglove), "strip" ((k, 3) points: one line strip per row) and
+    "text" ((text, level)). Kinds of `add_row` (a table: one row of a high-rate message feeds
+    several entities): "scalars" (one float or None per entity; None is no row for it) and
+    "links" (7 floats per link entity, as "transform"; with two links or more, the strip of
+    their origins on world/robot/skeleton).
     """
 
     def __init__(self, rec: Any, chunk_rows: int = CHUNK_ROWS) -> None:
@@ -207,6 +226,7 @@ class _Columns:
         self.rec = rec
         self.chunk_rows = max(1, int(chunk_rows))
         self._rows: dict[tuple[str, str], _Rows] = {}
+        self._tables: dict[tuple[str, tuple[str, ...]], _Rows] = {}
         self.sent_rows = 0
 
     def add(self, kind: str, entity: str, time: tuple[int, int, int], value: Any) -> None:
@@ -218,10 +238,50 @@ class _Columns:
         if len(rows.times) >= self.chunk_rows:
             self._send(kind, entity, rows)
 
+    def add_row(
+        self, kind: str, entities: tuple[str, ...], time: tuple[int, int, int], values: list
+    ) -> None:
+        rows = self._tables.get((kind, entities))
+        if rows is None:
+            rows = self._tables[(kind, entities)] = _Rows()
+        rows.times.append(time)
+        rows.values.append(values)
+        if len(rows.times) >= self.chunk_rows:
+            self._send_table(kind, entities, rows)
+
     def flush(self) -> None:
         for (kind, entity), rows in self._rows.items():
             if rows.times:
                 self._send(kind, entity, rows)
+        for (kind, entities), rows in self._tables.items():
+            if rows.times:
+                self._send_table(kind, entities, rows)
+
+    def _send_table(self, kind: str, entities: tuple[str, ...], rows: _Rows) -> None:
+        rr = self.rr
+        times = np.array(rows.times, dtype=np.int64).reshape(-1, 3)
+        n, k = len(times), len(entities)
+        if kind == "scalars":
+            values = np.array(rows.values, dtype=np.float64).reshape(n, k)  # None: NaN
+            for j, entity in enumerate(entities):
+                ok = ~np.isnan(values[:, j])
+                if ok.all():
+                    self._emit(entity, times, rr.Scalars.columns(scalars=values[:, j]))
+                elif ok.any():
+                    self._emit(entity, times[ok], rr.Scalars.columns(scalars=values[ok, j]))
+        elif kind == "links":
+            tq = np.array(rows.values, dtype=np.float64).reshape(n, k, 7)
+            q = _unit_xyzw(tq[:, :, 3:])
+            for j, entity in enumerate(entities):
+                columns = rr.Transform3D.columns(translation=tq[:, j, :3], quaternion=q[:, j])
+                self._emit(entity, times, columns)
+            if k >= 2:
+                strips = rr.LineStrips3D.columns(strips=tq[:, :, :3])
+                self._emit("world/robot/skeleton", times, strips)
+        else:  # pragma: no cover - the converter only adds the kinds above
+            raise ValueError(f"unknown table kind {kind!r}")
+        rows.times = []
+        rows.values = []
 
     def send_now(self, entity: str, time: tuple[int, int, int], columns: Any) -> None:
         """Send one row of ready-made `columns` at `time`, bypassing the buffers."""
@@ -234,10 +294,9 @@ class _Columns:
             columns = rr.Scalars.columns(scalars=np.array(values, dtype=np.float64))
         elif kind == "transform":
             tq = np.array(values, dtype=np.float64).reshape(-1, 7)
-            q = tq[:, 3:]
-            norm = np.linalg.norm(q, axis=1, keepdims=True)
-            q = np.where(norm > 0.0, q / np.where(norm > 0.0, norm, 1.0), [0.0, 0.0, 0.0, 1.0])
-            columns = rr.Transform3D.columns(translation=tq[:, :3], quaternion=q)
+            columns = rr.Transform3D.columns(
+                translation=tq[:, :3], quaternion=_unit_xyzw(tq[:, 3:])
+            )
         elif kind == "strip":
             same = len({len(v) for v in values}) == 1  # one (n, k, 3) array converts fastest
             columns = rr.LineStrips3D.columns(strips=np.stack(values) if same else values)
@@ -274,6 +333,8 @@ class _Converter:
         self.counts = {"s": 0, "e_r": 0, "e_p": 0, "ignored": 0}
         self.skipped: dict[str, int] = {}
         self._static: set[str] = set()
+        self._entities: dict[Any, tuple[str, ...]] = {}
+        """Entity tuples of table rows by message signature (joint names, F/T fields, links)."""
 
     # ---------------------------------------------------------------- static scene
 
@@ -365,25 +426,35 @@ class _Converter:
             self._transforms(t, d.get("transforms") or [])
         elif topic == JOINTS_TOPIC:
             positions = d.get("positions") or []
-            names = d.get("names") or [f"joint{i + 1}" for i in range(len(positions))]
-            for name, v in zip(names, positions, strict=False):
-                if _is_number(v):
-                    add("scalar", f"joints/{name}", t, v)
+            names = d.get("names")
+            key = ("joints", tuple(names) if names else len(positions))
+            entities = self._entities.get(key)
+            if entities is None:
+                names = names or [f"joint{i + 1}" for i in range(len(positions))]
+                entities = self._entities[key] = tuple(f"joints/{n}" for n in names)
+            n = min(len(entities), len(positions))
+            self.columns.add_row("scalars", entities[:n], t, _numbers(positions, n))
         elif topic == FT_TOPIC:
+            values: list = []
+            fields = []
             for name in FT_FIELDS:
-                values = d.get(name)
-                if not values:
-                    continue
-                self._series_style(name)
-                for axis, v in zip("xyz", values, strict=False):
-                    if _is_number(v):
-                        add("scalar", f"ft/{name}/{axis}", t, v)
+                v = d.get(name)
+                if v:
+                    fields.append((name, min(3, len(v))))
+                    values.extend(_numbers(v, 3))
+            key = ("ft", tuple(fields))
+            entities = self._entities.get(key)
+            if entities is None:
+                for name, _ in fields:
+                    self._series_style(name)
+                entities = tuple(f"ft/{name}/{a}" for name, k in fields for a in "xyz"[:k])
+                self._entities[key] = entities
+            self.columns.add_row("scalars", entities, t, values)
             if d.get("collision"):
                 add("text", "fsm", t, ("F/T collision", "WARN"))
         elif topic == GRIPPER_TOPIC:
-            for name in ("gap", "command"):
-                if _is_number(d.get(name)):
-                    add("scalar", f"gripper/{name}", t, d[name])
+            gap, command = d.get("gap"), d.get("command")
+            self.columns.add_row("scalars", GRIPPER_ENTITIES, t, _numbers([gap, command], 2))
         elif topic.startswith(POSE_TOPIC_PREFIX):
             name = topic[len(POSE_TOPIC_PREFIX) :]
             entity = OBJECT_FRAMES.get(name, f"world/pose/{name}")
@@ -415,6 +486,42 @@ class _Converter:
             self.skipped[topic] = self.skipped.get(topic, 0) + 1
 
     def _transforms(self, t: tuple[int, int, int], transforms: list[dict]) -> None:
+        """Robot links (a table row when every frame is a link with a valid pose) and objects."""
+        children = tuple(str(tf.get("child_frame_id", "")) for tf in transforms)
+        entities = self._entities.get(children)
+        if entities is None:
+            entities = self._entities[children] = self._link_entities(children)
+        if entities:
+            flat: list[float] = []
+            for tf in transforms:
+                row = _foxglove_row(tf)
+                if row is None:
+                    break
+                flat.extend(row)
+            else:
+                self.columns.add_row("links", entities, t, flat)
+                return
+        self._frames(t, transforms)
+
+    def _link_entities(self, children: tuple[str, ...]) -> tuple[str, ...]:
+        """The link entities of /tf children, () unless all are robot links."""
+        if not children or any(not c or c in OBJECT_FRAMES for c in children):
+            return ()
+        entities = tuple("world/robot/" + c.replace("/", "_") for c in children)
+        for entity in entities:
+            self._axes(entity)
+        if len(entities) >= 2:
+            self._skeleton_style()
+        return entities
+
+    def _skeleton_style(self) -> None:
+        self._once(
+            "world/robot/skeleton",
+            lambda: self.rr.LineStrips3D.from_fields(colors=[[150, 150, 150]]),
+        )
+
+    def _frames(self, t: tuple[int, int, int], transforms: list[dict]) -> None:
+        """/tf frames one by one: objects, links (with a missing or invalid pose), skeleton."""
         add = self.columns.add
         links = []
         for tf in transforms:
@@ -433,10 +540,7 @@ class _Converter:
                 links.append(row[:3])
         if len(links) >= 2:
             add("strip", "world/robot/skeleton", t, np.array(links))
-            self._once(
-                "world/robot/skeleton",
-                lambda: self.rr.LineStrips3D.from_fields(colors=[[150, 150, 150]]),
-            )
+            self._skeleton_style()
 
     def _image(self, t: tuple[int, int, int], topic: str, d: dict) -> None:
         """One image, sent at once (images are large: not worth buffering)."""

@@ -31,7 +31,11 @@ def rerun_cli() -> str:
 
 def synthetic_log(path: Path, n: int = 3, chunk_size: int = 512 * 1024) -> None:
     """n trials with links, object (true, estimated), grasp, F/T, gap, joints, plan, image;
-    chunk_size: the MCAP chunk size in bytes (small: a trial spans several chunks)."""
+    chunk_size: the MCAP chunk size in bytes (small: a trial spans several chunks).
+
+    /tf: five link-only messages per trial (t = 0.3 + 0.1 k s) and one with the objects, the
+    grasp and link1 at (0.05, 0, 0.05) (t = 0.25 s). In trial 2's last sample (t = 0.7 s)
+    link6's pose and joint1 are NaN (stored as null)."""
     with RunLog(path, HEADER, chunk_size=chunk_size) as log:
         for i in range(n):
             tl = TrialLog(i)
@@ -44,18 +48,25 @@ def synthetic_log(path: Path, n: int = 3, chunk_size: int = 512 * 1024) -> None:
             tl.image(0.0, "stereo_left", np.full((8, 10, 3), 40 * i, np.uint8))
             tl.state(0.1, "sample_grasp", "ok", "plan")
             tl.plan(0.2, "ok", planning_s=0.05)
+            link1 = Pose(np.array([0.05, 0.0, 0.05]), np.array([1.0, 0, 0, 0]))
+            tl.frames(
+                0.25, {"object": obj, "object_estimated": est, "grasp": est @ grasp, "link1": link1}
+            )
             for k in range(5):
                 t = 0.3 + 0.1 * k
-                links = {
+                links = {  # link j: yaw 0.1 j about z
                     f"link{j}": Pose(
-                        np.array([0.05 * j, 0.0, 0.1 * j + k * 0.01]), np.array([1.0, 0, 0, 0])
+                        np.array([0.05 * j, 0.0, 0.1 * j + k * 0.01]),
+                        axis_angle_to_quat(np.array([0, 0, 1.0]), 0.1 * j),
                     )
                     for j in range(1, 7)
                 }
-                tl.frames(
-                    t, {**links, "object": obj, "object_estimated": est, "grasp": est @ grasp}
-                )
-                tl.joints(t, np.full(6, 0.1 * k))
+                joints = np.full(6, 0.1 * k)
+                if (i, k) == (2, 4):
+                    links["link6"] = Pose(np.full(3, np.nan), np.array([1.0, 0, 0, 0]))
+                    joints[0] = np.nan
+                tl.frames(t, links)
+                tl.joints(t, joints)
                 tl.ft(t, [0.1, 0.0, -2.0 - k], [0.0, 0.01, 0.0], residual_force=[0, 0, 0.1 * k])
                 tl.gripper(t, 0.08 - 0.015 * k)
             tl.state(0.8, "close", "void" if i == 1 else "ok", "void_grasp" if i == 1 else "lift")
@@ -259,19 +270,37 @@ def test_replay_values_on_the_log_timeline(tmp_path):
     t = starts[i] + 500_000_000
     joint = at(rows["/joints/joint3"], t)
     assert joint["trial"] == i and joint["Scalars:scalars"] == pytest.approx([0.1 * k])
-    assert len(rows["/joints/joint3"]) == 3 * 5
+    assert len(rows["/joints/joint3"]) == 3 * 5 and len(rows["/joints/joint1"]) == 3 * 5 - 1
     assert at(rows["/gripper/gap"], t)["Scalars:scalars"] == pytest.approx([0.08 - 0.015 * k])
     assert at(rows["/ft/force/z"], t)["Scalars:scalars"] == pytest.approx([-2.0 - k])
     assert at(rows["/ft/residual_force/z"], t)["Scalars:scalars"] == pytest.approx([0.1 * k])
     assert "/gripper/command" not in rows  # logged as null: no rows
-    # A /tf link (a message without a trial field) takes its trial's index; identity rotation.
+    # A /tf link (a message without a trial field) takes its trial's index.
     link = at(rows["/world/robot/link2"], t)
     assert link["trial"] == i
     assert link["Transform3D:translation"][0] == pytest.approx([0.1, 0.0, 0.2 + 0.01 * k])
-    assert link["Transform3D:quaternion"][0] == pytest.approx([0.0, 0.0, 0.0, 1.0])
+    yaw = [0.0, 0.0, np.sin(0.1), np.cos(0.1)]  # 0.2 rad about z, (x, y, z, w)
+    assert link["Transform3D:quaternion"][0] == pytest.approx(yaw, abs=1e-6)
     strip = np.array(at(rows["/world/robot/skeleton"], t)["LineStrips3D:strips"][0])
     assert strip.shape == (6, 3)
     assert strip[:, 2] == pytest.approx([0.1 * j + 0.01 * k for j in range(1, 7)])
+    # A /tf message with objects and a link.
+    link1 = at(rows["/world/robot/link1"], starts[i] + 250_000_000)
+    assert link1["Transform3D:translation"][0] == pytest.approx([0.05, 0.0, 0.05])
+    assert len(rows["/world/robot/link1"]) == 3 * 6
+    grasp = at(rows["/world/grasp"], starts[i] + 250_000_000)
+    assert grasp["Transform3D:quaternion"][0] == pytest.approx(
+        [np.cos(i / 2), np.sin(i / 2), 0.0, 0.0], abs=1e-6
+    )  # yaw i about z, then a half turn about x: (x, y, z, w) = (cos, sin, 0, 0)(i / 2)
+    # NaN (null) samples are no rows; the rest of their message is kept.
+    t_nan = starts[2] + 700_000_000
+    assert [r for r in rows["/world/robot/link6"] if r["sim_time"] == t_nan] == []
+    link5 = at(rows["/world/robot/link5"], t_nan)["Transform3D:translation"][0]
+    assert link5 == pytest.approx([0.25, 0.0, 0.54])
+    strip = np.array(at(rows["/world/robot/skeleton"], t_nan)["LineStrips3D:strips"][0])
+    assert strip.shape == (5, 3)
+    assert [r for r in rows["/joints/joint1"] if r["sim_time"] == t_nan] == []
+    assert at(rows["/joints/joint2"], t_nan)["Scalars:scalars"] == pytest.approx([0.4])
     # The object's true pose: yaw i about z, as (x, y, z, w); from /tf, the pose topic and the
     # trial record, in that order on the timeline.
     true_rows = rows["/world/object/true"]
@@ -312,7 +341,7 @@ def test_chunking_does_not_change_the_recording(tmp_path):
     synthetic_log(log)
     one = recorded_rows(replay_mod.replay(log, tmp_path / "a.rrd", chunk_rows=1).out)
     big = recorded_rows(replay_mod.replay(log, tmp_path / "b.rrd", chunk_rows=10_000).out)
-    assert one == big and len(one["/world/robot/link1"]) == 15
+    assert one == big and len(one["/world/robot/link1"]) == 18
 
 
 def test_replay_a_slice_of_trials(tmp_path):
