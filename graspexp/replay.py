@@ -25,9 +25,10 @@ message was recorded) and `trial` (trial index).
 
 How: the log is read once, one trial at a time (a trial's messages precede its record on
 /graspexp/trial, see graspexp/log.py), so that messages without a `trial` field get the index of
-the record that closes their block. Rows are buffered per entity, in log order, and sent with
-`send_columns` whenever an entity holds `chunk_rows` of them, so memory stays bounded on logs of
-any length; only images are logged one by one.
+the record that closes their block. Rows are buffered in log order, per entity (or, for the
+high-rate /tf links, joints, F/T and gripper messages, one row per message split into entity
+columns when sent), and sent with `send_columns` whenever a buffer holds `chunk_rows` rows, so
+memory stays bounded on logs of any length; images are sent one by one.
 """
 
 from __future__ import annotations
