@@ -13,7 +13,9 @@ profiles:
       pan:    {initial_successes: 200, empirical_successes: 100, best_achievable_trials: 138}
       knife:  {initial_successes: 100, empirical_successes: 100, best_achievable_trials: 223}
       basket: {initial_successes: 151, empirical_successes: 100, best_achievable_trials: 112}
-    overrides: [learn.max_trials=8000, evaluate.max_trials=4000]
+    # Caps far above the trials the quotas take (about 17,000 for the pan's initial row at
+    # its ~1.2% success per trial), so that every quota is met.
+    overrides: [learn.max_trials=40000, evaluate.max_trials=8000]
   quick:                       # graspexp reproduce --quick: the pipeline end to end, for CI
     quotas:
       pan:    {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
