@@ -79,6 +79,7 @@ class Edges2D(NamedTuple):
     y: np.ndarray  # (n,) row (integer valued, the epipolar line)
     normal: np.ndarray  # (n, 2) unit gradient direction (towards brighter)
     colours: np.ndarray  # (n, 2, 3) colours in [0, 1] on the +normal and -normal sides
+    column: np.ndarray  # (n,) the edge pixel's own column (int32)
 
 
 class StereoEdges(NamedTuple):
@@ -246,7 +247,11 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     c_plus = _bilinear(image, xf + k * nx, yf + k * ny, 1.0 / 255.0)
     c_minus = _bilinear(image, xf - k * nx, yf - k * ny, 1.0 / 255.0)
     return Edges2D(
-        x_sub, ys.astype(np.int32), np.stack([nx, ny], 1), np.stack([c_plus, c_minus], 1)
+        x_sub,
+        ys.astype(np.int32),
+        np.stack([nx, ny], 1),
+        np.stack([c_plus, c_minus], 1),
+        xs.astype(np.int32),
     )
 
 
@@ -278,12 +283,16 @@ def _row_candidates(
     return order[cand], valid
 
 
-def _similar(a: Edges2D, ia: np.ndarray, b: Edges2D, ib: np.ndarray, params: EdgeParams):
-    """Normal cosine and colour difference of edge pixels a[ia] against b[ib] (ib (n, k))."""
-    cos_n = np.sum(a.normal[ia][:, None, :] * b.normal[ib], axis=-1)
-    col = np.mean(np.abs(a.colours[ia][:, None] - b.colours[ib]), axis=(-1, -2))
+def _similar(a: Edges2D, b: Edges2D, ib: np.ndarray, valid: np.ndarray, params: EdgeParams):
+    """Edge pixels a[i] against their candidates b[ib[i, j]] where valid (n, k): rows and
+    columns (m,) of the valid candidates that are similar (normal and colours), and their
+    normal cosines and colour differences (m,). Only the valid candidates are compared."""
+    r, c = np.nonzero(valid)
+    jb = ib[r, c]
+    cos_n = np.sum(a.normal[r] * b.normal[jb], axis=-1)
+    col = np.mean(np.abs(a.colours[r] - b.colours[jb]), axis=(-1, -2))
     ok = (cos_n > np.cos(np.radians(params.max_normal_diff_deg))) & (col < params.max_colour_diff)
-    return cos_n, col, ok
+    return r[ok], c[ok], cos_n[ok], col[ok]
 
 
 def match_stereo(
@@ -313,9 +322,9 @@ def match_stereo(
         max_candidates,
     )
     all_idx = np.arange(nl)
-    cos_n, col, ok = _similar(left, all_idx, right, ridx, params)
-    valid &= ok
-    cost = np.where(valid, col + 0.5 * (1.0 - cos_n), np.inf)
+    r, c, cos_n, col = _similar(left, right, ridx, valid, params)
+    cost = np.full(ridx.shape, np.inf)
+    cost[r, c] = col + 0.5 * (1.0 - cos_n)
     best = np.argmin(cost, axis=1)
     c1 = cost[all_idx, best]
     rbest = ridx[all_idx, best]
@@ -355,8 +364,9 @@ def _floor_edges(
     tol = params.floor_tolerance_px
     x_t = query.x + disparity
     idx, valid = _row_candidates(query.x, query.y, x_t - tol, x_t + tol, target, 4)
-    _cos, _col, ok = _similar(query, np.arange(len(query.x)), target, idx, params)
-    return np.any(valid & ok, axis=1)
+    out = np.zeros(len(query.x), bool)
+    out[_similar(query, target, idx, valid, params)[0]] = True
+    return out
 
 
 def _pool(
@@ -462,7 +472,7 @@ def _in_roi(e: Edges2D, roi, shift: float = 0.0) -> np.ndarray:
 
 
 def _subset(e: Edges2D, m: np.ndarray) -> Edges2D:
-    return Edges2D(e.x[m], e.y[m], e.normal[m], e.colours[m])
+    return Edges2D(e.x[m], e.y[m], e.normal[m], e.colours[m], e.column[m])
 
 
 def extract_descriptors(
@@ -493,23 +503,26 @@ def extract_descriptors(
     el = detect_edges(left_r, params, canny_l)
     er = detect_edges(right_r, params, canny_r)
     el_all, er_all = el, er
+    kl, kr = np.arange(len(el.x)), np.arange(len(er.x))  # the kept ones in el_all, er_all
     roi = _roi_mask(stereo, params, floor)
     f = stereo.Kr[0, 0]
     cx, cy = stereo.Kr[0, 2], stereo.Kr[1, 2]
     fb = f * stereo.baseline
     if roi is not None:
-        el = _subset(el, _in_roi(el, roi))
-        er = _subset(er, _in_roi(er, roi, shift=fb / params.min_depth))
+        ml, mr = _in_roi(el, roi), _in_roi(er, roi, shift=fb / params.min_depth)
+        el, er, kl, kr = _subset(el, ml), _subset(er, mr), kl[ml], kr[mr]
     if floor is not None:
         d_floor_l = _plane_disparity(stereo, el.x, el.y.astype(float), floor)
-        el = _subset(el, ~_floor_edges(el, er, -d_floor_l, params))
+        ml = ~_floor_edges(el, er, -d_floor_l, params)
+        el, kl = _subset(el, ml), kl[ml]
         # For a right pixel at x_r the floor disparity solves d = a (x_r + d) + b y + e.
         yr = er.y.astype(float)
         d0 = _plane_disparity(stereo, er.x, yr, floor)
         d1 = _plane_disparity(stereo, er.x + 1.0, yr, floor)
         slope = d1 - d0
         d_floor_r = d0 / (1.0 - slope)
-        er = _subset(er, ~_floor_edges(er, el, d_floor_r, params))
+        mr = ~_floor_edges(er, el, d_floor_r, params)
+        er, kr = _subset(er, mr), kr[mr]
         yl = el.y.astype(float)
         d_min = _plane_disparity(stereo, el.x, yl, floor + params.floor_band)
         d_max = _plane_disparity(stereo, el.x, yl, floor + params.max_object_height)
@@ -554,7 +567,7 @@ def extract_descriptors(
         out += [pts_w, pix]
     if return_edges:
         masks = []
-        for (mask, *_g), kept, every in ((canny_l, el, el_all), (canny_r, er, er_all)):
+        for (mask, _g), kept, every in ((canny_l, kl, el_all), (canny_r, kr, er_all)):
             m = mask > 0
             if roi is not None:
                 (u0, v0), (u1, v1) = roi
@@ -562,14 +575,10 @@ def extract_descriptors(
                 lo_u = 0 if mask is canny_r[0] else max(int(u0), 0)
                 box[max(int(v0), 0) : int(v1) + 1, lo_u : int(u1) + 1] = True
                 m &= box
-            floor_px = np.ones(len(every.x), bool)
-            if len(kept.x):
-                key_all = every.y.astype(np.int64) * 100000 + np.round(every.x * 8).astype(np.int64)
-                key_kept = kept.y.astype(np.int64) * 100000 + np.round(kept.x * 8).astype(np.int64)
-                floor_px = ~np.isin(key_all, key_kept)
             if floor is not None:
-                xi = np.clip(np.round(every.x[floor_px]).astype(int), 0, m.shape[1] - 1)
-                m[every.y[floor_px], xi] = False
+                floor_px = np.ones(len(every.x), bool)
+                floor_px[kept] = False
+                m[every.y[floor_px], every.column[floor_px]] = False
             masks.append(m)
         out.append(StereoEdges(masks[0], masks[1]))
     return out[0] if len(out) == 1 else tuple(out)
