@@ -209,7 +209,7 @@ class _Images:
             gx = cv2.Sobel(dt, cv2.CV_32F, 1, 0, ksize=3) / 8.0
             gy = cv2.Sobel(dt, cv2.CV_32F, 0, 1, ksize=3) / 8.0
             self.grad.append((gx, gy))
-            self.dtg.append(np.dstack([dt, gx, gy]))
+            self.dtg.append(cv2.merge([dt, gx, gy]))
         self.region: list = []
         self._discs: dict[int, np.ndarray] = {}
 
@@ -337,7 +337,24 @@ class PoseEstimator:
         mi, vi = np.nonzero(self._vis_dense)
         self._stack_index = mi
         self._stack_tree = cKDTree(self.model.positions[mi] + _shift(vi))
-        self._centroids: dict[int, np.ndarray] = {}
+        # Per view, padded to one width: the dense visible model (indices, validity, count,
+        # centroid) and the coarse subset (at most `coarse_points` indices, 0/1 weights).
+        nv = self._vis_dense.shape[1]
+        count = self._vis_dense.sum(axis=0)
+        self._dense_count = count
+        self._dense_pad = np.zeros((nv, int(count.max())), int)
+        self._dense_valid = np.arange(self._dense_pad.shape[1]) < count[:, None]
+        self._dense_centroid = np.zeros((nv, 3))
+        n = params.coarse_points
+        self._coarse_pad = np.zeros((nv, n), int)
+        self._coarse_w = np.zeros((nv, n))
+        for v in range(nv):
+            idx = np.flatnonzero(self._vis_dense[:, v])
+            self._dense_pad[v, : len(idx)] = idx
+            self._dense_centroid[v] = self.model.positions[idx].mean(0)
+            if len(idx) > n:
+                idx = idx[np.linspace(0, len(idx) - 1, n).astype(int)]
+            self._coarse_pad[v, : len(idx)], self._coarse_w[v, : len(idx)] = idx, 1.0
 
     # -- the model seen from a pose ----------------------------------------------------------
 
@@ -473,16 +490,6 @@ class PoseEstimator:
                 break
         return kept
 
-    def _padded(self, view: int) -> tuple[np.ndarray, np.ndarray]:
-        """The coarse subset of view `view` as `coarse_points` indices and 0/1 weights."""
-        idx, _t = self._visible(view)
-        n = self.params.coarse_points
-        out = np.zeros(n, int)
-        w = np.zeros(n)
-        k = min(len(idx), n)
-        out[:k], w[:k] = idx[:k], 1.0
-        return out, w
-
     def _nearest_visible(self, local: np.ndarray, views: np.ndarray, gate: float):
         """Nearest model descriptor visible in view views[i] to each object-frame point
         local[i] (M, 3), within `gate`: distances (M,) (inf: none) and model indices (M,).
@@ -524,9 +531,8 @@ class PoseEstimator:
         c0 = np.c_[np.broadcast_to(s[:, :2].mean(0), (h, 2)), z]
         d = np.einsum("hji,hj->hi", rot, self.rig - c0)
         views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
-        pad = [self._padded(int(v)) for v in views]
-        idx = np.stack([a for a, _ in pad])
-        w = np.stack([b for _, b in pad])  # (H, N)
+        idx = self._coarse_pad[views]  # (H, N): each one's coarse subset, weights w
+        w = self._coarse_w[views]
         m = _turn(rot, self.model.positions[idx])  # (H, N, 3)
         mt = _turn(rot, self.model.tangents[idx])
         # Translation votes: scene descriptor - model descriptor, same height and tangent
@@ -544,7 +550,8 @@ class PoseEstimator:
         peak = _peak_bins(flat, h, int(nb[0] * nb[1]))
         pij = np.stack(np.unravel_index(peak, (nb[0], nb[1])), 1)
         centre = lo + (pij + 0.5) * p.vote_bin  # (H, 2)
-        near = np.linalg.norm(dxy - centre[hh], axis=-1) < p.vote_bin
+        off = dxy - centre[hh]
+        near = np.sqrt(off[:, 0] * off[:, 0] + off[:, 1] * off[:, 1]) < p.vote_bin
         cnt = np.bincount(hh[near], minlength=h)
         tot = np.stack([np.bincount(hh[near], dxy[near, i], minlength=h) for i in (0, 1)], 1)
         xy = np.where(cnt[:, None] > 0, tot / np.maximum(cnt, 1)[:, None], centre)
@@ -802,21 +809,8 @@ class PoseEstimator:
     def _visible_padded(self, views: np.ndarray):
         """Dense visible model of each view in views (H,): indices (H, N) padded with 0,
         validity (H, N) and each set's centroid (H, 3) in the object frame."""
-        sets = [self._visible(int(v))[0] for v in views]
-        n = max(len(i) for i in sets)
-        pad = np.zeros((len(sets), n), int)
-        valid = np.zeros((len(sets), n), bool)
-        for k, i in enumerate(sets):
-            pad[k, : len(i)], valid[k, : len(i)] = i, True
-        cen = np.stack([self._centroid(int(v)) for v in views])
-        return pad, valid, cen
-
-    def _centroid(self, view: int) -> np.ndarray:
-        """Centroid (3,) (object frame) of the dense visible model of view `view`."""
-        hit = self._centroids.get(view)
-        if hit is None:
-            hit = self._centroids[view] = self.model.positions[self._visible(view)[0]].mean(0)
-        return hit
+        n = int(self._dense_count[views].max())
+        return self._dense_pad[views, :n], self._dense_valid[views, :n], self._dense_centroid[views]
 
     def _yaw_search_batch(self, rot: np.ndarray, tr: np.ndarray, images: _Images | None):
         """`_yaw_search` of H poses at once (rot (H, 3, 3), tr (H, 3))."""
