@@ -23,7 +23,10 @@ arm:
   home: [0.0, 0.25, 1.75, 0.0, 1.14, 0.0]    # gripper ~0.35 m above the drop area, pointing down
   park: [0.0, -0.1, 1.6, 0.0, 1.6, 0.0]     # TCP ~0.56 m above the drop area: above the cameras'
                                              # view (tests/test_robot.py renders it), near home
-  joint_speed: 1.2         # rad/s, peak joint speed of point-to-point moves
+  joint_speed: 1.6         # rad/s, peak joint speed of point-to-point moves (a quarter of
+                           # the TX60L's ~7 rad/s): the F/T residual of free moves, which
+                           # grows as its square, stays under half the force threshold
+                           # (tests/test_robot.py)
   min_move_time: 0.4       # s
 
 gripper:

@@ -338,7 +338,7 @@ class ArmSection(Frozen):
 
     home: Joints6 = (0.0, 0.25, 1.75, 0.0, 1.14, 0.0)
     park: Joints6 = (0.0, -0.1, 1.6, 0.0, 1.6, 0.0)
-    joint_speed: Positive = 1.2
+    joint_speed: Positive = 1.6
     min_move_time: Positive = 0.4
 
 

@@ -177,14 +177,21 @@ def test_still_empty_gripper_residual_is_tiny(robot):
 
 
 def test_free_motion_stays_below_the_collision_threshold(robot, platform):
+    """Free moves at the configured joint speed, one to a tilted pose and a dozen between random
+    configurations near the park one: the F/T residual (the motion terms the model neglects)
+    stays under half the force threshold, so fast moves raise no false collisions."""
     target = Pose(np.array([0.35, 0.15, 0.25]), _tilted(0.4, np.pi / 2))
     sol = robot.kin.solve(target, robot.scene.arm_q())
-    res = robot.move_joints(sol.q, monitor=True)
-    assert res.ended == "done"
-    assert (
-        np.linalg.norm(res.samples.residual[:, :3], axis=1).max()
-        < 0.5 * platform.ft.force_threshold_n
-    )
+    moves = [sol.q]
+    rng = np.random.default_rng(0)
+    park = np.asarray(platform.arm.park)
+    spread = np.array([1.2, 0.5, 0.5, 1.2, 0.6, 1.2])
+    moves += [park + rng.uniform(-1.0, 1.0, 6) * spread for _ in range(12)]
+    for q in moves:
+        res = robot.move_joints(q, monitor=True)
+        assert res.ended == "done"
+        worst = np.linalg.norm(res.samples.residual[:, :3], axis=1).max()
+        assert worst < 0.5 * platform.ft.force_threshold_n, q
 
 
 # -- a scripted grasp of the pan's handle ------------------------------------------------------
