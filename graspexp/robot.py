@@ -420,8 +420,10 @@ def _wrist_geometry(model: mujoco.MjModel, ids) -> _WristGeometry | None:
             return None
     between = chain[chain.index(bodies[0]) :]
     identity = np.array([1.0, 0.0, 0.0, 0.0])
-    if not all(np.allclose(model.body_quat[c], identity) for c in between):
+    if not all(np.allclose(model.body_quat[c], identity) for c in chain):
         return None
+    if not all(np.allclose(model.body_pos[c], 0.0) for c in chain[: chain.index(bodies[0])]):
+        return None  # the arm's base frame is the world frame
     if not np.allclose(model.site_quat[ids.tcp_site], identity):
         return None
     pos = [model.body_pos[c] for c in bodies]
