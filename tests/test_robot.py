@@ -150,6 +150,29 @@ def test_closed_form_ik_recovers_every_configuration(scene):
         assert np.max(np.abs(sol.q - q)) < 1e-7
 
 
+def test_damped_least_squares_ik_agrees_with_the_closed_form(scene):
+    """The fallback for arms without a spherical wrist, run on this one: it reaches the pose of
+    random configurations, and the closed form finds the configuration it found."""
+    r = Robot(scene)
+    closed = r.kin._geometry
+    rng = np.random.default_rng(12)
+    targets = [r.kin.fk(rng.uniform(r.kin.lower, r.kin.upper) * 0.8) for _ in range(8)]
+    r.kin._geometry = None
+    try:
+        sols = [r.kin.solve(t, None, rng) for t in targets]
+    finally:
+        r.kin._geometry = closed
+    assert sum(s is not None for s in sols) >= 6
+    for t, s in zip(targets, sols, strict=True):
+        if s is None:
+            continue
+        assert np.linalg.norm(r.kin.fk(s.q).position - t.position) < 3e-4
+        branches = r.kin.solutions(t)
+        # Within the DLS tolerance (2e-4 m, 2e-3 rad); near the wrist singularity q4 and q6
+        # are ill-conditioned, hence the margin.
+        assert np.min(np.max(np.abs(branches - s.q), axis=1)) < 0.05
+
+
 def test_ik_jacobian_matches_finite_differences(scene):
     """mj_jacSite (used by the IK) against finite differences of the forward kinematics."""
     r = Robot(scene)
