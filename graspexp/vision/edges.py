@@ -133,19 +133,11 @@ class Descriptors(NamedTuple):
             return cls(z["positions"], z["tangents"], z["colours"])
 
 
-def _bilinear(
-    img: np.ndarray,
-    x: np.ndarray,
-    y: np.ndarray,
-    scale: float | None = None,
-    root: bool = False,
-):
+def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float | None = None):
     """img (h, w) or (h, w, c) sampled at float coordinates (n,), clamped to the border.
 
     With `scale`, the gathered values are first converted to float32 and multiplied by it
-    (the same as sampling img.astype(float32) * scale, without converting the whole image);
-    with `root`, they are converted to float32 and square-rooted (sampling the float32 square
-    root of an image of squared magnitudes)."""
+    (the same as sampling img.astype(float32) * scale, without converting the whole image)."""
     h, w = img.shape[:2]
     x = np.clip(x, 0.0, w - 1.001)
     y = np.clip(y, 0.0, h - 1.001)
@@ -158,41 +150,67 @@ def _bilinear(
         fy = fy[:, None]
     flat = img.reshape(h * w, *img.shape[2:])
     i = y0 * w + x0
-    a, b, c, d = flat[i], flat[i + 1], flat[i + w], flat[i + w + 1]
+    a, b, c, d = (np.take(flat, j, axis=0) for j in (i, i + 1, i + w, i + w + 1))
     if scale is not None:
         a, b, c, d = (v.astype(np.float32) * scale for v in (a, b, c, d))
-    elif root:
-        a, b, c, d = (np.sqrt(v.astype(np.float32)) for v in (a, b, c, d))
     return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
 class _Gradient(NamedTuple):
-    """Sobel gradient (3 x 3) of an RGB image, each channel: gx, gy (h, w, 3) int16, and per
-    pixel the squared magnitude of the strongest channel, sq (h, w) int32 (exact integers)."""
+    """Sobel gradient (3 x 3) of an RGB image, each channel: gx, gy (h, w, 3) int16 (exact
+    integers). Per pixel, the channel where the gradient is strongest gives the gradient (a
+    red object on a grey-green floor can have no contrast in grey); ties go to the first
+    channel. Evaluated only at the pixels asked for."""
 
     gx: np.ndarray
     gy: np.ndarray
-    sq: np.ndarray
+
+    def _pick(self, i: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """gx, gy (n,) int32 of the strongest channel at flat pixel indices i (n,) and the
+        squared magnitude (n,) int32."""
+        h, w = self.gx.shape[:2]
+        gx = np.take(self.gx.reshape(h * w, 3), i, axis=0).astype(np.int32)
+        gy = np.take(self.gy.reshape(h * w, 3), i, axis=0).astype(np.int32)
+        sq = gx * gx + gy * gy
+        k = np.argmax(sq, axis=1)  # the first of equal maxima
+        rows = np.arange(len(k))
+        return gx[rows, k], gy[rows, k], sq[rows, k]
+
+    def _top(self, i: np.ndarray) -> np.ndarray:
+        """The strongest channel's squared magnitude (n,) int32 at flat pixel indices i."""
+        h, w = self.gx.shape[:2]
+        gx = np.take(self.gx.reshape(h * w, 3), i, axis=0).astype(np.int32)
+        gy = np.take(self.gy.reshape(h * w, 3), i, axis=0).astype(np.int32)
+        sq = gx * gx + gy * gy
+        return np.maximum(np.maximum(sq[:, 0], sq[:, 1]), sq[:, 2])
 
     def at(self, ys: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """gx, gy (n,) float32 of the channel where the gradient is strongest at pixels
-        (ys, xs) (a red object on a grey-green floor can have no contrast in grey; ties go to
-        the first channel), and the magnitude (n,) float32."""
-        gx = self.gx[ys, xs].astype(np.int32)
-        gy = self.gy[ys, xs].astype(np.int32)
-        k = np.argmax(gx * gx + gy * gy, axis=1)  # the first of equal maxima
-        rows = np.arange(len(k))
-        mag = np.sqrt(self.sq[ys, xs].astype(np.float32))
-        return gx[rows, k].astype(np.float32), gy[rows, k].astype(np.float32), mag
+        """gx, gy and the magnitude (n,) float32 at pixels (ys, xs)."""
+        gx, gy, sq = self._pick(ys * self.gx.shape[1] + xs)
+        return gx.astype(np.float32), gy.astype(np.float32), np.sqrt(sq.astype(np.float32))
+
+    def magnitude(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The float32 magnitude sampled bilinearly at float pixels (x, y) (n,), clamped to
+        the border (as `_bilinear` samples an image of it); (n,) float64."""
+        h, w = self.gx.shape[:2]
+        x = np.clip(x, 0.0, w - 1.001)
+        y = np.clip(y, 0.0, h - 1.001)
+        x0 = x.astype(np.int32)
+        y0 = y.astype(np.int32)
+        fx = x - x0
+        fy = y - y0
+        i = y0 * w + x0
+        a, b, c, d = (
+            np.sqrt(self._top(j).astype(np.float32)) for j in (i, i + 1, i + w, i + w + 1)
+        )
+        return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
 def _colour_gradient(image: np.ndarray) -> _Gradient:
     """The per-channel Sobel gradient of an RGB image (h, w, 3) uint8 (see `_Gradient`)."""
     gx = cv2.Sobel(image, cv2.CV_16S, 1, 0, ksize=3)
     gy = cv2.Sobel(image, cv2.CV_16S, 0, 1, ksize=3)
-    sq = cv2.add(cv2.multiply(gx, gx, dtype=cv2.CV_32S), cv2.multiply(gy, gy, dtype=cv2.CV_32S))
-    s0, s1, s2 = cv2.split(sq)
-    return _Gradient(gx, gy, cv2.max(cv2.max(s0, s1), s2))
+    return _Gradient(gx, gy)
 
 
 def _canny(image: np.ndarray, params: EdgeParams):
@@ -235,8 +253,8 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     ys, xs, nx, ny, m0 = ys[keep], xs[keep], nx[keep], ny[keep], m0[keep]
     xf = xs.astype(float)
     yf = ys.astype(float)
-    mp = _bilinear(grad.sq, xf + nx, yf + ny, root=True)
-    mm = _bilinear(grad.sq, xf - nx, yf - ny, root=True)
+    mp = grad.magnitude(xf + nx, yf + ny)
+    mm = grad.magnitude(xf - nx, yf - ny)
     denom = mp - 2.0 * m0 + mm
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(denom < -1e-6, 0.5 * (mm - mp) / denom, 0.0)

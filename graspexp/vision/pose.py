@@ -184,12 +184,14 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     v0 = v.astype(np.int32)
     fu = u - u0
     fv = v - v0
-    flat = img.reshape(h * w, -1)
     i = v0 * w + u0
-    a, b, c, d = flat[i], flat[i + 1], flat[i + w], flat[i + w + 1]
-    fu, fv = fu[:, None], fv[:, None]
-    out = (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
-    return out[:, 0] if img.ndim == 2 else out
+    if img.ndim == 2:
+        flat = img.reshape(-1)
+    else:
+        flat = img.reshape(h * w, -1)
+        fu, fv = fu[:, None], fv[:, None]
+    a, b, c, d = (np.take(flat, j, axis=0) for j in (i, i + 1, i + w, i + w + 1))
+    return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
 
 
 class _Images:
