@@ -39,6 +39,7 @@ from graspexp.vision.model import ViewModel
 
 __all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
 
+_DT_MARGIN = 32  # px: the distance transforms' window around the object's region
 _VIEW_SPACING = 10.0  # m along x between the views' copies of the model in the stacked tree
 
 
@@ -196,24 +197,48 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 class _Images:
     """Distance transforms (px) of the 2-D edges of both rectified images and their gradients,
-    with the rectified projection: X_r = rot^T (X_w - c_left); right camera at +baseline x."""
+    with the rectified projection: X_r = rot^T (X_w - c_left); right camera at +baseline x.
 
-    def __init__(self, stereo: StereoCalibration, edges: StereoEdges) -> None:
+    Given the object's region (`world`, `radius_px`: see `set_region`), the transforms are
+    computed only in a window `_DT_MARGIN` px around it: there they equal those of the whole
+    image wherever the nearest edge is closer than the margin (farther than any score or
+    residual looks); samples outside the window take its border's values."""
+
+    def __init__(
+        self,
+        stereo: StereoCalibration,
+        edges: StereoEdges,
+        world: np.ndarray | None = None,
+        radius_px: float = 25.0,
+    ) -> None:
         self.rot, self.centre = stereo.rect_to_world
         self.K = stereo.Kr
         self.baseline = stereo.baseline
-        self.dt = []
-        self.grad = []
-        self.dtg = []  # per image (h, w, 3) float32: distance, d/du, d/dv (one gather for all)
-        for m in (edges.left, edges.right):
-            dt = cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 5)
-            self.dt.append(dt)
-            gx = cv2.Sobel(dt, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-            gy = cv2.Sobel(dt, cv2.CV_32F, 0, 1, ksize=3) / 8.0
-            self.grad.append((gx, gy))
-            self.dtg.append(cv2.merge([dt, gx, gy]))
+        self.masks = (edges.left, edges.right)
         self.region: list = []
         self._discs: dict[int, np.ndarray] = {}
+        h, w = edges.left.shape
+        windows = [(0, 0, w, h), (0, 0, w, h)]
+        if world is not None:
+            self.set_region(world, radius_px)
+            for cam, ((u0, v0, u1, v1), e) in enumerate(self.region):
+                if len(e):
+                    windows[cam] = (
+                        max(u0 - _DT_MARGIN, 0),
+                        max(v0 - _DT_MARGIN, 0),
+                        min(u1 + _DT_MARGIN, w),
+                        min(v1 + _DT_MARGIN, h),
+                    )
+        self.origin = []  # per image: (u, v) of the window's first pixel
+        self.dt = []
+        self.dtg = []  # per image (h, w, 3) float32: distance, d/du, d/dv (one gather for all)
+        for m, (u0, v0, u1, v1) in zip(self.masks, windows, strict=True):
+            dt = cv2.distanceTransform((~m[v0:v1, u0:u1]).astype(np.uint8), cv2.DIST_L2, 5)
+            gx = cv2.Sobel(dt, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+            gy = cv2.Sobel(dt, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+            self.origin.append(np.array([u0, v0], float))
+            self.dt.append(dt)
+            self.dtg.append(cv2.merge([dt, gx, gy]))
 
     def set_region(self, world: np.ndarray, radius_px: float) -> None:
         """The object's image region: within radius_px of the projections of world points
@@ -223,8 +248,8 @@ class _Images:
         xr = self.rect(world)
         for cam in (0, 1):
             uv, _ = self.project(xr, cam)
-            dt = self.dt[cam]
-            h, w = dt.shape
+            edge = self.masks[cam]
+            h, w = edge.shape
             pad = int(radius_px) + 2
             u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int) - pad, 0)
             u1 = int(min(np.ceil(uv[:, 0].max()) + pad, w))
@@ -238,8 +263,13 @@ class _Images:
             mask[ij[ok, 1], ij[ok, 0]] = 1
             k = 2 * int(radius_px) + 1
             mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-            vs, us = np.nonzero((mask > 0) & (dt[v0:v1, u0:u1] == 0))
-            self.region.append(((u0, v0, u1, v1), np.stack([us, vs], 1)))
+            vs, us = np.nonzero((mask > 0) & edge[v0:v1, u0:u1])
+            self.region.append(((int(u0), int(v0), u1, v1), np.stack([us, vs], 1)))
+
+    def sample(self, cam: int, uv: np.ndarray) -> np.ndarray:
+        """Distance, d/du and d/dv (n, 3) at pixels uv (n, 2) of image `cam` (bilinear)."""
+        o = self.origin[cam]
+        return _bilinear(self.dtg[cam], uv[:, 0] - o[0], uv[:, 1] - o[1])
 
     def explained(self, world: np.ndarray, tol_px: float) -> float:
         """Fraction of the region's edge pixels (both images) within about tol_px of a
@@ -305,7 +335,7 @@ class _Images:
         xr = self.rect(world)
         out = []
         for cam in (0, 1):
-            uv = self.pixels(xr, cam)
+            uv = self.pixels(xr, cam) - self.origin[cam]
             out.append(_bilinear(self.dt[cam], uv[:, 0], uv[:, 1]))
         return np.stack(out, 1)
 
@@ -725,7 +755,7 @@ class PoseEstimator:
         n = 0
         for cam in (0, 1):
             uv = images.pixels(xr, cam)
-            rg = _bilinear(images.dtg[cam], uv[:, 0], uv[:, 1])  # (n, 3): dt, d/du, d/dv
+            rg = images.sample(cam, uv)  # (n, 3): dt, d/du, d/dv
             ok = rg[:, 0] < cap
             r, gu, gv = rg[ok, 0], rg[ok, 1], rg[ok, 2]
             x = xr[ok, 0] - (images.baseline if cam == 1 else 0.0)
@@ -877,7 +907,7 @@ class PoseEstimator:
         b = np.zeros((h, 6))
         for cam in (0, 1):
             uv = images.pixels(xr, cam)
-            rg = _bilinear(images.dtg[cam], uv[:, 0], uv[:, 1])  # (H N, 3): dt, d/du, d/dv
+            rg = images.sample(cam, uv)  # (H N, 3): dt, d/du, d/dv
             ok = (rg[:, 0] < cap) & valid.reshape(-1)
             r, gu, gv = rg[:, 0] * ok, rg[:, 1] * ok, rg[:, 2] * ok
             x = xr[:, 0] - (images.baseline if cam == 1 else 0.0)
@@ -963,8 +993,7 @@ class PoseEstimator:
             near = near.select(np.sort(rng.choice(len(near), p.max_scene, replace=False)))
         images = None
         if edges is not None:
-            images = _Images(self.stereo, edges)
-            images.set_region(near.positions, p.region_px)
+            images = _Images(self.stereo, edges, near.positions, p.region_px)
         return near, images
 
     def estimate(
