@@ -768,6 +768,7 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
     L += _table_md(["object", "row", "E_r reasons", "E_p reasons", "ignored reasons"], body)
     L.append("")
     L += _pose_section(runs, models)
+    L += _resting_section(runs, models)
     L += _findings(runs, models)
 
     # --- figures
@@ -815,6 +816,90 @@ def _symmetries(obj: str, models: dict) -> tuple[np.ndarray, ...]:
     if obj not in models:
         models[obj] = load_object(obj)
     return models[obj].symmetries
+
+
+def resting_classes(records: Sequence[Mapping], stable: Sequence) -> np.ndarray:
+    """Per trial record, the index of the object's resting pose it lay in (ground truth, the
+    supervisor's view): the stable pose (objects.stable_poses) whose upward direction in the
+    object frame is nearest to the record's true one; -1 without a true pose."""
+    from graspexp import se3
+
+    ups = np.array([se3.quat_to_matrix(p.quaternion)[2] for p, _prob in stable])  # R^T e_z
+    out = np.full(len(records), -1, int)
+    for i, r in enumerate(records):
+        true = r.get("object_to_world_true")
+        if true:
+            up = se3.quat_to_matrix(np.asarray(true["quaternion"], float))[2]
+            out[i] = int(np.argmax(ups @ up))
+    return out
+
+
+def _axis_text(v: np.ndarray) -> str:
+    """'+z', '-y' for a unit vector along an axis, else its rounded components."""
+    k = int(np.argmax(np.abs(v)))
+    if abs(v[k]) > 0.99:
+        return ("+" if v[k] > 0 else "-") + "xyz"[k]
+    return "(" + ", ".join(f"{c:.2f}" for c in v) + ")"
+
+
+def _stable(obj: str, models: dict) -> list:
+    from graspexp.objects import stable_poses
+
+    key = ("stable", obj)
+    if key not in models:
+        _symmetries(obj, models)
+        models[key] = stable_poses(models[obj])
+    return models[key]
+
+
+def _resting_section(runs, models) -> list[str]:
+    """Counts by the object's resting pose (ground truth): a row's trials stay in one pose
+    until the object moves, so a pose that is hard to grasp from takes most of the trials."""
+    from graspexp import se3
+
+    L = ["Trials by the object's resting pose (the supervisor's ground truth; the pose's upward "
+         "direction in the object frame), for the poses holding at least 5% of a row's trials:",
+         ""]  # fmt: skip
+    body = []
+    for obj, by in runs.items():
+        stable = _stable(obj, models)
+        ups = [se3.quat_to_matrix(p.quaternion)[2] for p, _prob in stable]
+        for row, rd in by.items():
+            cls = resting_classes(rd.records, stable)
+            n = len(rd.records)
+            for k in range(len(stable)):
+                recs = [r for r, c in zip(rd.records, cls, strict=True) if c == k]
+                if not recs or len(recs) < 0.05 * n:
+                    continue
+                c = Counts.of(recs)
+                body.append([obj, report.ROW_TITLES[row], f"up {_axis_text(ups[k])}",
+                             f"{len(recs)} ({_pct(len(recs), n)})", str(c.s), str(c.e_r),
+                             str(c.e_p), _f(c.r_rp), _f(c.r_r)])  # fmt: skip
+    L += _table_md(["object", "row", "resting pose", "trials", "s", "e_r", "e_p", "r_rp", "r_r"],
+                   body)  # fmt: skip
+    L.append("")
+    return L
+
+
+def _resting_finding(records: Sequence[Mapping], obj: str, models: dict) -> list[str]:
+    """A clause on the resting pose that held most of the trials, when it held more than half
+    of them, with r_rp there and in the other poses."""
+    from graspexp import se3
+
+    stable = _stable(obj, models)
+    cls = resting_classes(records, stable)
+    known = cls >= 0
+    if not known.any():
+        return []
+    k = int(np.bincount(cls[known]).argmax())
+    share = int(np.sum(cls == k))
+    if share <= 0.5 * len(records):
+        return []
+    here = Counts.of([r for r, c in zip(records, cls, strict=True) if c == k])
+    rest = Counts.of([r for r, c in zip(records, cls, strict=True) if c != k and c >= 0])
+    up = _axis_text(se3.quat_to_matrix(stable[k][0].quaternion)[2])
+    return [f"{_pct(share, len(records))} of the trials found the object resting up {up}, "
+            f"where r_rp was {_f(here.r_rp)} (elsewhere {_f(rest.r_rp)})"]  # fmt: skip
 
 
 def _pose_section(runs, models) -> list[str]:
@@ -901,6 +986,7 @@ def _findings(runs, models) -> list[str]:
                     if len(e):
                         parts.append(f"median position error {1000 * np.median(e[:, 0]):.1f} mm "
                                      f"in {outcome} trials")  # fmt: skip
+            parts += _resting_finding(recs, obj, models)
             if c.ignored:
                 parts.append(f"{c.ignored} of {len(recs)} trials were ignored "
                              f"({_reasons_text(report.reasons(recs, 'ignored'), 2)})")  # fmt: skip

@@ -178,6 +178,27 @@ def test_pose_errors_are_symmetry_invariant():
     assert reproduce.pose_errors([{"object_to_world_true": None}], []).shape == (0, 2)
 
 
+def test_trials_are_classed_by_the_resting_pose_they_found(pan):
+    """A true pose is one of the object's stable poses turned about the vertical and moved:
+    it is classed as that stable pose; a record without a true pose is -1."""
+    from graspexp.objects import stable_poses
+
+    stable = stable_poses(pan)
+    assert len(stable) >= 2
+    rng = np.random.default_rng(2)
+    records, expected = [], []
+    for k, (pose, _prob) in enumerate(stable):
+        for _ in range(3):
+            yaw = axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), rng.uniform(0, 2 * math.pi))
+            q = quat_mul(yaw, pose.quaternion)
+            where = [rng.uniform(0.3, 0.6), rng.uniform(-0.2, 0.2), 0.01]
+            records.append({"object_to_world_true": {"position": where, "quaternion": list(q)}})
+            expected.append(k)
+    records.append({"object_to_world_true": None})
+    expected.append(-1)
+    np.testing.assert_array_equal(reproduce.resting_classes(records, stable), expected)
+
+
 def test_row_seeds_are_distinct_and_stable():
     seeds = {(o, r): reproduce.row_seed(0, o, r) for o in PAPER_COUNTS for r in MODES}
     assert len(set(seeds.values())) == len(seeds)
@@ -248,6 +269,7 @@ def test_report_states_verdicts_and_evidence_from_the_logs(fake_out):
     assert f"{total} trials" in text
     # the time split comes from the summaries: 4 ms physics per trial
     assert "| physics | " in text and "| 4.0 |" in text
+    assert "Trials by the object's resting pose" in text
 
 
 def test_report_regenerates_byte_for_byte(fake_out):
