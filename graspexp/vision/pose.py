@@ -76,6 +76,7 @@ class PoseParams:
     region_px: float = 25.0
     yaw_search_deg: float = 7.5
     yaw_search_step_deg: float = 1.5
+    yaw_search_explained: int = 3  # turns (best by the soft edge score) scored by 'explained'
     edge_tolerance_px: float = 2.0
     min_scene: int = 3
     min_inliers: int = 8
@@ -773,7 +774,9 @@ class PoseEstimator:
 
     def _yaw_search(self, rot, tr, images: _Images | None):
         """Turn about the vertical through the visible model's centroid to the best 2-D edge
-        score over +-`yaw_search_deg` (steps of `yaw_search_step_deg`)."""
+        score over +-`yaw_search_deg` (steps of `yaw_search_step_deg`): soft edge agreement x
+        edges explained, the latter (costly) for the `yaw_search_explained` best turns by the
+        former only."""
         p = self.params
         if images is None:
             return rot, tr
@@ -799,7 +802,9 @@ class PoseEstimator:
         dd = images.distances(mw.reshape(-1, 3)).reshape(len(steps), n, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
         fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
-        score = fwd * images.explained_batch(mw, valid, p.coarse_sigma_px)
+        top = np.argsort(-fwd, kind="stable")[: p.yaw_search_explained]
+        score = np.zeros(len(steps))
+        score[top] = fwd[top] * images.explained_batch(mw[top], valid[top], p.coarse_sigma_px)
         k = int(np.argmax(score))
         return rots[k], trs[k]
 
@@ -864,9 +869,15 @@ class PoseEstimator:
         mw = _turn(rots, self.model.positions[pad]) + trs[:, None]
         dd = images.distances(mw.reshape(-1, 3)).reshape(h * k, -1, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
-        fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
-        score = (fwd * images.explained_batch(mw, valid, p.coarse_sigma_px)).reshape(h, k)
-        best = np.arange(h) * k + np.argmax(score, axis=1)
+        fwd = ((g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))).reshape(h, k)
+        # The image edges explained only for each one's likeliest turns (the others score 0).
+        top = np.argsort(-fwd, axis=1, kind="stable")[:, : p.yaw_search_explained]
+        top = (np.arange(h)[:, None] * k + top).reshape(-1)
+        score = np.zeros(h * k)
+        score[top] = fwd.reshape(-1)[top] * images.explained_batch(
+            mw[top], valid[top], p.coarse_sigma_px
+        )
+        best = np.arange(h) * k + np.argmax(score.reshape(h, k), axis=1)
         return rots[best], trs[best]
 
     def _normal_3d_batch(self, rot, tr, scene: Descriptors, gate: float, c: np.ndarray):
