@@ -64,6 +64,7 @@ class PoseParams:
     coarse_yaw_offsets_deg: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
     batched: bool = True
     coarse_points: int = 100
+    coarse_icp_keep: int = 72  # hypotheses (most matches after one step) the ICP goes on with
     coarse_candidates: int = 48  # hypotheses (best by fs after the translation ICP) scored in 2-D
     fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)
     joint_caps_px: tuple[float, ...] = (6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 2.0)
@@ -589,17 +590,21 @@ class PoseEstimator:
         tot = np.stack([np.bincount(hh[near], dxy[near, i], minlength=h) for i in (0, 1)], 1)
         xy = np.where(cnt[:, None] > 0, tot / np.maximum(cnt, 1)[:, None], centre)
         # Translation ICP (x, y) and fs against the dense visible model of each hypothesis.
+        # After the first step only the `coarse_icp_keep` with most matches go on (fs 0).
         self._sparse = False
         tr = np.c_[xy, z]
-        for g in p.coarse_gates:
-            sel, mi = self._match_batch(rot, tr, sub, g)
-            m_w = _turn(rot, self.model.positions[mi]) + tr[:, None]
+        on = np.arange(h)
+        for step, g in enumerate(p.coarse_gates):
+            sel, mi = self._match_batch(rot[on], tr[on], sub, g)
+            m_w = _turn(rot[on], self.model.positions[mi]) + tr[on, None]
             n_sel = sel.sum(1)
             shift = np.einsum("hs,hsk->hk", sel, s[None, :, :2] - m_w[..., :2])
             move = n_sel >= 3
-            tr[move, :2] += shift[move] / n_sel[move, None]
-        sel, _mi = self._match_batch(rot, tr, sub, p.inlier_distance * 1.25)
-        fs = sel.mean(axis=1)
+            tr[on[move], :2] += shift[move] / n_sel[move, None]
+            if step == 0 and len(on) > p.coarse_icp_keep:
+                on = on[np.sort(np.argsort(-n_sel, kind="stable")[: p.coarse_icp_keep])]
+        fs = np.zeros(h)
+        fs[on] = self._match_batch(rot[on], tr[on], sub, p.inlier_distance * 1.25)[0].mean(1)
         self._sparse = True
         # Only the `coarse_candidates` best by fs go on to the 2-D scores (the others score 0).
         cand = np.argsort(-fs, kind="stable")[: p.coarse_candidates]
