@@ -736,7 +736,10 @@ class _Reader:
 
 def _decode(ch: Any, rec: Any) -> Any:
     if ch.message_encoding == "json":
-        return json.loads(rec.data)
+        try:
+            return orjson.loads(rec.data)
+        except orjson.JSONDecodeError:  # JSON that orjson refuses (NaN literals of other
+            return json.loads(rec.data)  # writers); json.loads raises ValueError if bad
     return bytes(rec.data)
 
 
