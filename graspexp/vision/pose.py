@@ -157,6 +157,13 @@ def _turn(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.matmul(v, rot.transpose(0, 2, 1))
 
 
+def _cross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """out[..., :] = a x b for vectors along the last axis (the products of np.cross)."""
+    np.subtract(a[..., 1] * b[..., 2], a[..., 2] * b[..., 1], out=out[..., 0])
+    np.subtract(a[..., 2] * b[..., 0], a[..., 0] * b[..., 2], out=out[..., 1])
+    np.subtract(a[..., 0] * b[..., 1], a[..., 1] * b[..., 0], out=out[..., 2])
+
+
 def _skew(v: np.ndarray) -> np.ndarray:
     z = np.zeros(v.shape[:-1])
     return np.stack(
@@ -897,7 +904,9 @@ class PoseEstimator:
         # P B with B = [skew(m - c), -I], P = I - u u^T: u^T skew(d) = (u x d)^T.
         d = m - c[:, None]
         jac = np.empty((*m.shape[:2], 3, 6))
-        jac[..., :3] = _skew(d) - u[..., :, None] * np.cross(u, d)[..., None, :]
+        ud = np.empty(d.shape)
+        _cross_into(u, d, ud)
+        jac[..., :3] = _skew(d) - u[..., :, None] * ud[..., None, :]
         jac[..., 3:] = u[..., :, None] * u[..., None, :] - np.eye(3)
         rn = np.linalg.norm(r, axis=-1)
         hub = self.params.sigma_3d
@@ -930,7 +939,10 @@ class PoseEstimator:
             y, z = xr[:, 1], np.maximum(xr[:, 2], 1e-6)
             gr = np.stack([gu * fx / z, gv * fy / z, -(gu * fx * x + gv * fy * y) / z**2], 1)
             q = gr @ images.rot.T
-            jac = np.concatenate([np.cross(dm, q), q], 1).reshape(h, n, 6)
+            jac = np.empty((h * n, 6))
+            _cross_into(dm, q, jac[:, :3])
+            jac[:, 3:] = q
+            jac = jac.reshape(h, n, 6)
             jt = jac.transpose(0, 2, 1)
             a += wgt * np.matmul(jt, jac)
             b += wgt * np.matmul(jt, r.reshape(h, n, 1))[..., 0]
