@@ -79,7 +79,6 @@ class Edges2D(NamedTuple):
     y: np.ndarray  # (n,) row (integer valued, the epipolar line)
     normal: np.ndarray  # (n, 2) unit gradient direction (towards brighter)
     colours: np.ndarray  # (n, 2, 3) colours in [0, 1] on the +normal and -normal sides
-    column: np.ndarray  # (n,) the edge pixel's own column (int32)
 
 
 class StereoEdges(NamedTuple):
@@ -265,11 +264,7 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     c_plus = _bilinear(image, xf + k * nx, yf + k * ny, 1.0 / 255.0)
     c_minus = _bilinear(image, xf - k * nx, yf - k * ny, 1.0 / 255.0)
     return Edges2D(
-        x_sub,
-        ys.astype(np.int32),
-        np.stack([nx, ny], 1),
-        np.stack([c_plus, c_minus], 1),
-        xs.astype(np.int32),
+        x_sub, ys.astype(np.int32), np.stack([nx, ny], 1), np.stack([c_plus, c_minus], 1)
     )
 
 
@@ -490,7 +485,7 @@ def _in_roi(e: Edges2D, roi, shift: float = 0.0) -> np.ndarray:
 
 
 def _subset(e: Edges2D, m: np.ndarray) -> Edges2D:
-    return Edges2D(e.x[m], e.y[m], e.normal[m], e.colours[m], e.column[m])
+    return Edges2D(e.x[m], e.y[m], e.normal[m], e.colours[m])
 
 
 def extract_descriptors(
@@ -595,8 +590,11 @@ def extract_descriptors(
                 m &= box
             if floor is not None:
                 floor_px = np.ones(len(every.x), bool)
-                floor_px[kept] = False
-                m[every.y[floor_px], every.column[floor_px]] = False
+                if len(kept):
+                    key = every.y.astype(np.int64) * 100000 + np.round(every.x * 8).astype(np.int64)
+                    floor_px = ~np.isin(key, key[kept])
+                xi = np.clip(np.round(every.x[floor_px]).astype(int), 0, m.shape[1] - 1)
+                m[every.y[floor_px], xi] = False
             masks.append(m)
         out.append(StereoEdges(masks[0], masks[1]))
     return out[0] if len(out) == 1 else tuple(out)
