@@ -77,7 +77,7 @@ class PoseParams:
     region_px: float = 25.0
     yaw_search_deg: float = 7.5
     yaw_search_step_deg: float = 1.5
-    yaw_search_explained: int = 3  # turns (best by the soft edge score) scored by 'explained'
+    yaw_search_explained: int = 5  # turns (best by the soft edge score) scored by 'explained'
     edge_tolerance_px: float = 2.0
     min_scene: int = 3
     min_inliers: int = 8
