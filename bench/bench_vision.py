@@ -1,10 +1,13 @@
 """Perception cost per stereo view: rendering, descriptor extraction and pose estimation.
 
-Workload: each object (pan, knife, basket) dropped at random on the platform (seed 0) a few
+Workload: each object (pan, knife, basket) dropped at random on the platform (seed 0) DROPS
 times; per view, the time to render the stereo pair (640 x 480, perception settings), to
 extract the 3-D edge descriptors with the 2-D edge masks, and to estimate the pose (visual
-models from the cache in assets/objects/visual/). Goal (issue 4): perception at most a few
-tens of milliseconds per trial. Pose errors are printed beside the timings as a sanity check.
+models from the cache in assets/objects/visual/). Each view is perceived REPEATS times (the
+same state, so the same images and estimate) and each stage keeps its fastest repeat, which
+is the least disturbed by other processes on a shared machine; the table shows the medians
+over the drops. Goal (issue 4): perception at most a few tens of milliseconds per trial.
+Pose errors (median over the drops, mm/deg) are printed beside the timings as a sanity check.
 """
 
 from __future__ import annotations
@@ -13,7 +16,8 @@ import time
 
 import numpy as np
 
-DROPS = 5
+DROPS = 8
+REPEATS = 3
 
 
 def main() -> None:
@@ -38,11 +42,14 @@ def main() -> None:
             times, errs, oks = [], [], 0
             for _ in range(DROPS):
                 robot.drop_object_randomly(rng)
-                t0 = time.perf_counter()
-                est = perception.estimate(rng=rng)
-                total = time.perf_counter() - t0
-                t = est.timing
-                times.append((t["render"], t["extract"], t["pose"], total))
+                best = np.full(4, np.inf)
+                for _r in range(REPEATS):
+                    t0 = time.perf_counter()
+                    est = perception.estimate(rng=np.random.default_rng(1))
+                    total = time.perf_counter() - t0
+                    t = est.timing
+                    best = np.minimum(best, (t["render"], t["extract"], t["pose"], total))
+                times.append(best)
                 if est.ok:
                     oks += 1
                     errs.append(pose_error(est.pose, scene.object_pose(), obj.symmetries))
@@ -53,7 +60,7 @@ def main() -> None:
             f"{name:8s} {med[0]:10.1f} {med[1]:11.1f} {med[2]:9.1f} {med[3]:9.1f} "
             f"{oks:>2d}/{DROPS:<2d} {e[0] * 1e3:7.2f}/{np.degrees(e[1]):<6.2f}"
         )
-    print("(medians over the drops; single process, no other load assumed)")
+    print(f"(per view the fastest of {REPEATS} repeats, medians over {DROPS} drops)")
 
 
 if __name__ == "__main__":
