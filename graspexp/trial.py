@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -38,6 +39,12 @@ SUPERVISOR_TURN_RAD = np.radians(8.0)
 #: After this many trials in a row without an inverse-kinematics solution the supervisor moves
 #: the object (it lies out of the arm's reach for the density's grasps).
 MAX_NO_IK_STREAK = 25
+#: A new stereo pair shows an unchanged scene when at most UNCHANGED_PIXELS pixels of each image
+#: differ from the pair of the standing estimate by more than UNCHANGED_LEVELS (of 255) in a
+#: colour channel; the estimate then stands. (Re-rendering an unchanged scene changes no pixel
+#: by more than 1 level; moving the object by 0.1 mm changes about 40 by more than 8.)
+UNCHANGED_LEVELS = 8
+UNCHANGED_PIXELS = 4
 
 
 @dataclass
@@ -95,6 +102,7 @@ class GraspTrials:
         self.start = self.fsm.initial
         self.relocate = True
         self.estimate: Pose | None = None
+        self._seen: tuple[np.ndarray, np.ndarray, Pose] | None = None  # the estimate's images
         self.no_ik_streak = 0
         self.handlers = {
             "estimate_pose": self.estimate_pose,
@@ -143,6 +151,8 @@ class GraspTrials:
             self.no_ik_streak = 0
         if result.restart == self.fsm.initial or self.relocate:
             self.estimate = None
+        if self.relocate:
+            self._seen = None
         record = {
             "outcome": result.outcome,
             "reason": result.reason,
@@ -229,22 +239,31 @@ class GraspTrials:
         return self._perception
 
     def estimate_pose(self, ctx: TrialContext) -> str:
-        """Park the arm out of view, take a stereo pair, estimate the object's pose."""
+        """Park the arm out of view, take a stereo pair, estimate the object's pose. When the
+        pair shows the scene of the standing estimate unchanged (an error that did not move
+        the object), that estimate stands (the robot's own change detection, images only)."""
         self._do(ctx, self.robot.park)
         t = time.perf_counter()
-        view, _ = self.perception.look(self.scene.data)
-        est = self.perception.estimate_view(view, ctx.rng)
+        left, right = self.perception.camera.render(self.scene.data)
+        seen = self._seen
+        if seen is not None and _unchanged(seen[0], left) and _unchanged(seen[1], right):
+            est_pose, failure = seen[2], None
+            ctx.events["perception"] = {"unchanged_scene": True}
+        else:
+            view = self.perception.view(left, right)
+            est = self.perception.estimate_view(view, ctx.rng)
+            est_pose, failure = (est.pose, None) if est.ok else (None, est.reason)
         ctx.timing["perception_s"] += time.perf_counter() - t
         now = float(self.scene.data.time) - ctx.t0
         if self.cfg.log.images:
-            ctx.tlog.image(now, "stereo_left", view.left)
-            ctx.tlog.image(now, "stereo_right", view.right)
-        if not est.ok:
-            ctx.events["perception"] = {"reason": est.reason}
-            self.estimate = None
+            ctx.tlog.image(now, "stereo_left", left)
+            ctx.tlog.image(now, "stereo_right", right)
+        if failure is not None:
+            ctx.events["perception"] = {"reason": failure}
+            self.estimate, self._seen = None, None
             return "failed"
-        self.estimate = est.pose
-        ctx.tlog.pose(now, "object_estimated", est.pose)
+        self.estimate, self._seen = est_pose, (left, right, est_pose)
+        ctx.tlog.pose(now, "object_estimated", est_pose)
         ctx.tlog.pose(now, "object_true", self.scene.object_pose())
         return "ok"
 
@@ -384,6 +403,12 @@ class GraspTrials:
             self._supervisor_relocates = True  # the supervisor moves it before the next trial
         ctx.events["settled"] = bool(settled.settled)
         return "ok" if res.ok else "failed"
+
+
+def _unchanged(before: np.ndarray, after: np.ndarray) -> bool:
+    """Whether two renders of one camera (RGB uint8) show the same scene (see UNCHANGED_*)."""
+    changed = cv2.absdiff(before, after).max(axis=2) > UNCHANGED_LEVELS
+    return int(np.count_nonzero(changed)) <= UNCHANGED_PIXELS
 
 
 def make_runner(spec, worker: int) -> GraspTrials:

@@ -157,3 +157,32 @@ def test_estimate_pose_from_the_cameras_logs_the_stereo_pair(tmp_path, config):
     images = [m for m in tlog.messages if m[0].startswith("/camera/")]
     assert {m[0] for m in images} == {"/camera/stereo_left/image", "/camera/stereo_right/image"}
     assert rec["timing"]["perception_s"] > 0
+
+
+def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_anew(
+    tmp_path, config
+):
+    from graspexp.trial import TrialContext
+
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    true = runner.estimate
+
+    def estimate():
+        ctx = TrialContext(TrialLog(0), np.random.default_rng(0), float(runner.scene.data.time))
+        assert runner.estimate_pose(ctx) == "ok"
+        return runner.estimate, ctx.events.get("perception", {})
+
+    first, ev = estimate()
+    assert not ev.get("unchanged_scene")
+    assert np.linalg.norm(first.position - true.position) < 0.005
+    # The arm moves away and back: the same images, the same estimate, no pose estimation.
+    runner.robot.move_joints(np.asarray(runner.platform.arm.home))
+    again, ev = estimate()
+    assert ev.get("unchanged_scene") and again == first
+    # The object moved by 2 mm: the pair differs, so the pose is estimated anew.
+    moved = Pose(true.position + np.array([0.002, 0.0, 0.0]), true.quaternion)
+    runner.scene.set_object_pose(moved)
+    third, ev = estimate()
+    assert not ev.get("unchanged_scene")
+    assert np.linalg.norm(third.position - moved.position) < 0.005
+    assert np.linalg.norm(third.position - first.position) > 0.0005  # a new estimate

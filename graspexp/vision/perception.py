@@ -103,11 +103,16 @@ class Perception:
         t0 = time.perf_counter()
         left, right = self.camera.render(data)
         t1 = time.perf_counter()
+        view = self.view(left, right)
+        t2 = time.perf_counter()
+        return view, {"render": t1 - t0, "extract": t2 - t1}
+
+    def view(self, left: np.ndarray, right: np.ndarray) -> View:
+        """The View (descriptors and 2-D edges) of a rendered stereo pair (RGB uint8 each)."""
         desc, edges = extract_descriptors(
             self.calibration, left, right, self.edge_params, floor=0.0, return_edges=True
         )
-        t2 = time.perf_counter()
-        return View(left, right, desc, edges), {"render": t1 - t0, "extract": t2 - t1}
+        return View(left, right, desc, edges)
 
     def estimate_view(self, view: View, rng: np.random.Generator | None = None) -> PoseEstimate:
         t0 = time.perf_counter()
