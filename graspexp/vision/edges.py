@@ -215,7 +215,8 @@ def _colour_gradient(image: np.ndarray) -> _Gradient:
 def _canny(image: np.ndarray, params: EdgeParams):
     """Chain-filtered Canny mask (h, w) uint8 of the colour gradient (OpenCV's Canny of a
     colour image takes, per pixel, the channel with the largest gradient), and the gradient of
-    the slightly blurred image (`_Gradient`) used for normals and sub-pixel positions."""
+    the slightly blurred image (`_Gradient`) used for normals and sub-pixel positions, and
+    the mask's pixels (rows, columns) in row-major order."""
     edges = cv2.Canny(image, params.canny_low, params.canny_high, L2gradient=True)
     grad = _colour_gradient(cv2.GaussianBlur(image, (3, 3), 0))
     border = int(np.ceil(params.colour_offset_px)) + 2
@@ -227,10 +228,21 @@ def _canny(image: np.ndarray, params: EdgeParams):
         _n_cc, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
         small = stats[:, cv2.CC_STAT_AREA] < params.min_chain
         small[0] = False
-        ys, xs = np.nonzero(edges)
+        ys, xs = _nonzero(edges)
         drop = small[labels[ys, xs]]
         edges[ys[drop], xs[drop]] = 0
-    return edges, grad
+        return edges, grad, (ys[~drop], xs[~drop])
+    return edges, grad, _nonzero(edges)
+
+
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns (n,) of the non-zero pixels of a uint8 mask, in row-major order (as
+    np.nonzero gives them)."""
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    pts = pts.reshape(-1, 2).astype(np.intp)
+    return pts[:, 1], pts[:, 0]
 
 
 def edge_mask(image: np.ndarray, params: EdgeParams = EdgeParams()) -> np.ndarray:
@@ -240,8 +252,7 @@ def edge_mask(image: np.ndarray, params: EdgeParams = EdgeParams()) -> np.ndarra
 
 def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_out=None) -> Edges2D:
     """Edge pixels of an RGB image (h, w, 3) uint8, with sub-pixel columns (see module doc)."""
-    edges, grad = _canny_out if _canny_out is not None else _canny(image, params)
-    ys, xs = np.nonzero(edges)
+    _edges, grad, (ys, xs) = _canny_out if _canny_out is not None else _canny(image, params)
     ngx, ngy, m0 = grad.at(ys, xs)
     keep = m0 > 1e-3
     ys, xs, ngx, ngy, m0 = ys[keep], xs[keep], ngx[keep], ngy[keep], m0[keep]
@@ -580,7 +591,7 @@ def extract_descriptors(
         out += [pts_w, pix]
     if return_edges:
         masks = []
-        for (mask, _g), kept, every in ((canny_l, kl, el_all), (canny_r, kr, er_all)):
+        for (mask, _g, _p), kept, every in ((canny_l, kl, el_all), (canny_r, kr, er_all)):
             m = mask > 0
             if roi is not None:
                 (u0, v0), (u1, v1) = roi
