@@ -579,10 +579,13 @@ class PoseEstimator:
         # Translation votes: scene descriptor - model descriptor, same height and tangent
         # (only the pairs that pass both tests are formed).
         mz = np.where(w > 0, m[..., 2] + z[:, None], np.inf)  # (H, N)
-        pair = np.abs(s[None, :, None, 2] - mz[:, None, :]) < p.vote_height  # (H, S, N)
-        pair &= np.abs(np.matmul(mt, sub.tangents.T)).transpose(0, 2, 1) > self._cos_gate
+        dz = s[None, :, None, 2] - mz[:, None, :]  # (H, S, N)
+        pair = np.abs(dz, out=dz) < p.vote_height
+        cos = np.matmul(sub.tangents[None], mt.transpose(0, 2, 1))  # (H, S, N)
+        pair &= np.abs(cos, out=cos) > self._cos_gate
         hh, si, ni = np.nonzero(pair)
-        dxy = s[si, :2] - m[hh, ni, :2]  # (k, 2) candidate x, y of hypothesis hh
+        n_m = m.shape[1]
+        dxy = np.take(s[:, :2], si, axis=0) - np.take(m[..., :2].reshape(-1, 2), hh * n_m + ni, 0)
         lo = s[:, :2].min(0) - self.radius - 0.02
         nb = np.ceil((s[:, :2].max(0) + self.radius + 0.02 - lo) / p.vote_bin).astype(int)
         # Every vote lies in the histogram: |model xy| <= radius, 0.02 m margin on each side.
