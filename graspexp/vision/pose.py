@@ -456,7 +456,7 @@ class PoseEstimator:
         """The densest cluster of descriptors within the object's radius."""
         pos = scene.positions
         tree = cKDTree(pos[:, :2])
-        counts = np.array([len(v) for v in tree.query_ball_point(pos[:, :2], self.radius)])
+        counts = tree.query_ball_point(pos[:, :2], self.radius, return_length=True)
         centre = pos[np.argmax(counts), :2]
         near = np.linalg.norm(pos[:, :2] - centre, axis=1) < 1.2 * self.radius
         return scene.select(near)
