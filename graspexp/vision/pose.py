@@ -15,7 +15,10 @@ and the object's resting poses). Nothing here reads the simulator's state.
 3. Coarse alignment per hypothesis: planar ICP (yaw, x, y) against its visible descriptors;
    score = (fraction of scene descriptors explained) x (fraction of expected model
    descriptors found), where "expected" leaves out the edges running along the epipolar
-   rows, which stereo cannot triangulate.
+   rows, which stereo cannot triangulate. Cheap scores prune before costly ones: the
+   translation ICP goes on with the hypotheses with most matches after its first step, only
+   the best by the 3-D score are scored against the 2-D edges, and the yaw search of step 4
+   counts the image edges explained only for each hypothesis' best turns.
 4. Refinement of the best few: 6-D Gauss-Newton on point-to-line residuals (scene point to
    the model edge through its match, Huber), then jointly with the 2-D chamfer residuals: the
    visible model descriptors projected into both rectified images against the distance
