@@ -754,6 +754,7 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
     if disagreements:
         L.append("")
     L += _missing_rows(runs)
+    L += _rates_against_paper(runs)
     L.append("Reasons of the errors and the ignored trials, per row (E_r: executed and "
              "failed; E_p: rejected by the planner):")  # fmt: skip
     L.append("")
@@ -786,6 +787,33 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
 
     L += _cost_section(runs, manifest)
     return "\n".join(L) + "\n"
+
+
+def _rates_against_paper(runs) -> list[str]:
+    """Lines for the rows whose r_rp or r_r interval (95%, Wilson) leaves out the paper's."""
+    L = []
+    for obj, by in runs.items():
+        for row, rd in by.items():
+            paper = report.paper_counts(obj, row)
+            if paper is None:
+                continue
+            c = rd.counts
+            off = []
+            for name, k, n, ref in (("r_rp", c.s, c.counted, paper.r_rp),
+                                    ("r_r", c.s, c.s + c.e_r, paper.r_r)):  # fmt: skip
+                w = _wilson(k, n)
+                if w is None or ref is None or w[0] <= ref <= w[1]:
+                    continue
+                side = "below" if w[1] < ref else "above"
+                off.append(f"{name} {_f(k / n)} [{w[0]:.3f}, {w[1]:.3f}] is {side} the "
+                           f"paper's {_f(ref)}")  # fmt: skip
+            if off:
+                L.append(f"- {obj}, {report.ROW_TITLES[row]}: " + "; ".join(off) + ".")
+    if L:
+        head = ("Rows whose rates differ from the paper's beyond their 95% interval (the "
+                "causes follow: failure reasons, pose errors, resting poses):")  # fmt: skip
+        L = [head, "", *L, ""]
+    return L
 
 
 def _missing_rows(runs) -> list[str]:

@@ -199,6 +199,23 @@ def test_trials_are_classed_by_the_resting_pose_they_found(pan):
     np.testing.assert_array_equal(reproduce.resting_classes(records, stable), expected)
 
 
+def test_rates_outside_their_interval_are_named_against_the_papers():
+    def run(s, e_r, e_p, row="initial"):
+        recs = [{"outcome": o} for o, n in (("s", s), ("e_r", e_r), ("e_p", e_p)) for _ in range(n)]
+        return reproduce.RunData("pan", row, recs, None)
+
+    # The paper's pan initial row: 200 / 2201 (0.091) and 200 / 570 (0.351).
+    same = reproduce._rates_against_paper({"pan": {"initial": run(200, 370, 1631)}})
+    assert same == []
+    low = reproduce._rates_against_paper({"pan": {"initial": run(20, 370, 1631)}})
+    text = "\n".join(low)
+    assert "r_rp 0.010" in text and "below the paper's 0.091" in text
+    assert "r_r 0.051" in text and "below the paper's 0.351" in text
+    good = {"pan": {"empirical": run(300, 10, 10, "empirical")}}
+    high = "\n".join(reproduce._rates_against_paper(good))
+    assert "above the paper's 0.333" in high and "above the paper's 0.538" in high
+
+
 def test_row_seeds_are_distinct_and_stable():
     seeds = {(o, r): reproduce.row_seed(0, o, r) for o in PAPER_COUNTS for r in MODES}
     assert len(set(seeds.values())) == len(seeds)
