@@ -21,8 +21,9 @@ and the object's resting poses). Nothing here reads the simulator's state.
    counts the image edges explained only for each hypothesis' best turns.
 4. Refinement of the best few: 6-D Gauss-Newton on point-to-line residuals (scene point to
    the model edge through its match, Huber), then jointly with the 2-D chamfer residuals: the
-   visible model descriptors projected into both rectified images against the distance
-   transform of the detected 2-D edges (which do see the edges parallel to the baseline).
+   visible model descriptors (an even subset of at most `fine_points`) projected into both
+   rectified images against the distance transform of the detected 2-D edges (which do see
+   the edges parallel to the baseline).
 5. The best refined hypothesis by the same score (times the 2-D edge agreement) is returned;
    too few inliers, too little coverage or a large error make it a failure.
 """
@@ -71,6 +72,7 @@ class PoseParams:
     coarse_candidates: int = 48  # hypotheses (best by fs after the translation ICP) scored in 2-D
     fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)
     joint_caps_px: tuple[float, ...] = (6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 2.0)
+    fine_points: int = 300  # visible model descriptors (an even subset) in the 2-D GN terms
     max_tangent_deg: float = 35.0
     min_row_angle_deg: float = 20.0
     inlier_distance: float = 0.004
@@ -370,7 +372,7 @@ class PoseEstimator:
         self.params = params
         self.rig = 0.5 * (stereo.left.centre + stereo.right.centre)
         self.radius = float(np.max(np.linalg.norm(self.model.positions, axis=1)))
-        self._trees: dict[tuple[int, bool], tuple[np.ndarray, cKDTree]] = {}
+        self._trees: dict[tuple[int, int | None], tuple[np.ndarray, cKDTree]] = {}
         self._sparse = False  # during the coarse stage: at most `coarse_points` per view
         self._cos_gate = np.cos(np.radians(params.max_tangent_deg))
         few = vm.visible.sum(axis=0) < 3  # views that see almost nothing use the whole model
@@ -392,10 +394,17 @@ class PoseEstimator:
         n = params.coarse_points
         self._coarse_pad = np.zeros((nv, n), int)
         self._coarse_w = np.zeros((nv, n))
+        nf = int(min(params.fine_points, count.max()))
+        self._fine_pad = np.zeros((nv, nf), int)
+        self._fine_valid = np.zeros((nv, nf), bool)
         for v in range(nv):
             idx = np.flatnonzero(self._vis_dense[:, v])
             self._dense_pad[v, : len(idx)] = idx
             self._dense_centroid[v] = self.model.positions[idx].mean(0)
+            fine = idx
+            if len(fine) > nf:
+                fine = fine[np.linspace(0, len(fine) - 1, nf).astype(int)]
+            self._fine_pad[v, : len(fine)], self._fine_valid[v, : len(fine)] = fine, True
             if len(idx) > n:
                 idx = idx[np.linspace(0, len(idx) - 1, n).astype(int)]
             self._coarse_pad[v, : len(idx)], self._coarse_w[v, : len(idx)] = idx, 1.0
@@ -406,17 +415,18 @@ class PoseEstimator:
         d = rot.T @ (self.rig - tr)
         return int(self.vm.nearest_view(d / np.linalg.norm(d))[0])
 
-    def _visible(self, view: int) -> tuple[np.ndarray, cKDTree]:
+    def _visible(self, view: int, at_most: int | None = None) -> tuple[np.ndarray, cKDTree]:
         """Indices of the model descriptors seen in acquisition view `view` and their tree
-        (an even subset of at most `coarse_points` of them during the coarse stage)."""
-        key = (view, self._sparse)
+        (an even subset of at most `coarse_points` of them during the coarse stage, of at
+        most `at_most` where given)."""
+        n = self.params.coarse_points if self._sparse else at_most
+        key = (view, n)
         hit = self._trees.get(key)
         if hit is None:
             idx = np.flatnonzero(self.vm.visible[:, view])
             if len(idx) < 3:
                 idx = np.arange(len(self.model))
-            n = self.params.coarse_points
-            if self._sparse and len(idx) > n:
+            if n is not None and len(idx) > n:
                 idx = idx[np.linspace(0, len(idx) - 1, n).astype(int)]
             hit = (idx, cKDTree(self.model.positions[idx]))
             self._trees[key] = hit
@@ -764,8 +774,9 @@ class PoseEstimator:
 
     def _normal_2d(self, rot, tr, images: _Images, cap: float, c: np.ndarray):
         """Normal equations of the 2-D chamfer residuals (distance-transform values of the
-        projected visible model, capped at `cap` px) in both images, same increment."""
-        idx, _t = self._visible(self._view(rot, tr))
+        projected visible model, capped at `cap` px) in both images, same increment; over an
+        even subset of at most `fine_points` of the visible model descriptors."""
+        idx, _t = self._visible(self._view(rot, tr), self.params.fine_points)
         m = self.model.positions[idx] @ rot.T + tr
         xr = images.rect(m)
         fx, fy = images.K[0, 0], images.K[1, 1]
@@ -967,7 +978,8 @@ class PoseEstimator:
             steps = list(zip(gates, p.joint_caps_px, strict=False))
         active = np.ones(len(rot), bool)
         for gate, cap in steps:
-            pad, valid, cen = self._visible_padded(self._views(rot, tr))
+            views = self._views(rot, tr)
+            _pad, _valid, cen = self._visible_padded(views)
             c = np.einsum("hij,hj->hi", rot, cen) + tr
             a = np.broadcast_to(
                 1e-6 * np.diag([1.0, 1.0, 1.0, 1e2, 1e2, 1e2]) * 1e4, (len(rot), 6, 6)
@@ -975,7 +987,8 @@ class PoseEstimator:
             a3, b3, has = self._normal_3d_batch(rot, tr, scene, gate, c)
             a, b = a + a3, b3
             if cap is not None:
-                a2, b2 = self._normal_2d_batch(rot, tr, images, cap, c, (pad, valid))
+                fine = (self._fine_pad[views], self._fine_valid[views])
+                a2, b2 = self._normal_2d_batch(rot, tr, images, cap, c, fine)
                 a, b = a + a2, b + b2
             else:
                 active &= has  # nothing to fit: that hypothesis stops (as `_refine` does)
