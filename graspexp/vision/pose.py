@@ -18,7 +18,8 @@ and the object's resting poses). Nothing here reads the simulator's state.
    rows, which stereo cannot triangulate. Cheap scores prune before costly ones: the
    translation ICP goes on with the hypotheses with most matches after its first step, only
    the best by the 3-D score are scored against the 2-D edges, and the yaw search of step 4
-   counts the image edges explained only for each hypothesis' best turns.
+   counts the image edges explained only for each hypothesis' best turns (ranked by the soft
+   edge agreement of an even subset of the visible model, `yaw_search_points`).
 4. Refinement of the best few: 6-D Gauss-Newton on point-to-line residuals (scene point to
    the model edge through its match, Huber), then jointly with the 2-D chamfer residuals: the
    visible model descriptors (an even subset of at most `fine_points`) projected into both
@@ -83,6 +84,7 @@ class PoseParams:
     yaw_search_deg: float = 7.5
     yaw_search_step_deg: float = 1.5
     yaw_search_explained: int = 5  # turns (best by the soft edge score) scored by 'explained'
+    yaw_search_points: int | None = 150  # the soft edge score's points (even subset; None: all)
     edge_tolerance_px: float = 2.0
     min_scene: int = 3
     min_inliers: int = 8
@@ -394,20 +396,31 @@ class PoseEstimator:
         n = params.coarse_points
         self._coarse_pad = np.zeros((nv, n), int)
         self._coarse_w = np.zeros((nv, n))
-        nf = int(min(params.fine_points, count.max()))
-        self._fine_pad = np.zeros((nv, nf), int)
-        self._fine_valid = np.zeros((nv, nf), bool)
+        self._subsets: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for v in range(nv):
             idx = np.flatnonzero(self._vis_dense[:, v])
             self._dense_pad[v, : len(idx)] = idx
             self._dense_centroid[v] = self.model.positions[idx].mean(0)
-            fine = idx
-            if len(fine) > nf:
-                fine = fine[np.linspace(0, len(fine) - 1, nf).astype(int)]
-            self._fine_pad[v, : len(fine)], self._fine_valid[v, : len(fine)] = fine, True
             if len(idx) > n:
                 idx = idx[np.linspace(0, len(idx) - 1, n).astype(int)]
             self._coarse_pad[v, : len(idx)], self._coarse_w[v, : len(idx)] = idx, 1.0
+
+    def _subset_padded(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per view, an even subset of at most n of its dense visible model (the rule of
+        `_visible(view, n)`), padded to one width: indices (V, n') and validity (V, n')."""
+        hit = self._subsets.get(n)
+        if hit is None:
+            nv = self._vis_dense.shape[1]
+            width = int(min(n, self._dense_count.max()))
+            pad = np.zeros((nv, width), int)
+            valid = np.zeros((nv, width), bool)
+            for v in range(nv):
+                idx = np.flatnonzero(self._vis_dense[:, v])
+                if len(idx) > width:
+                    idx = idx[np.linspace(0, len(idx) - 1, width).astype(int)]
+                pad[v, : len(idx)], valid[v, : len(idx)] = idx, True
+            hit = self._subsets[n] = (pad, valid)
+        return hit
 
     # -- the model seen from a pose ----------------------------------------------------------
 
@@ -805,7 +818,8 @@ class PoseEstimator:
         """Turn about the vertical through the visible model's centroid to the best 2-D edge
         score over +-`yaw_search_deg` (steps of `yaw_search_step_deg`): soft edge agreement x
         edges explained, the latter (costly) for the `yaw_search_explained` best turns by the
-        former only."""
+        former only; the former over an even subset of at most `yaw_search_points` of the
+        visible model (all of it when None), the latter over all of it."""
         p = self.params
         if images is None:
             return rot, tr
@@ -821,17 +835,21 @@ class PoseEstimator:
         # Each candidate scores its own visible subset (the view can change as it turns).
         d = np.einsum("kji,kj->ki", rots, self.rig - trs)
         views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
-        sets = [self._visible(int(v))[0] for v in views]
-        n = max(len(i) for i in sets)
-        pad = np.zeros((len(steps), n), int)
-        valid = np.zeros((len(steps), n), bool)
-        for k, i in enumerate(sets):
-            pad[k, : len(i)], valid[k, : len(i)] = i, True
-        mw = _turn(rots, self.model.positions[pad]) + trs[:, None]
-        dd = images.distances(mw.reshape(-1, 3)).reshape(len(steps), n, 2)
+
+        def padded(at_most):
+            sets = [self._visible(int(v), at_most)[0] for v in views]
+            pad = np.zeros((len(steps), max(len(i) for i in sets)), int)
+            valid = np.zeros(pad.shape, bool)
+            for k, i in enumerate(sets):
+                pad[k, : len(i)], valid[k, : len(i)] = i, True
+            return _turn(rots, self.model.positions[pad]) + trs[:, None], valid
+
+        mw, valid = padded(p.yaw_search_points)
+        dd = images.distances(mw.reshape(-1, 3)).reshape(*valid.shape, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
         fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
         top = np.argsort(-fwd, kind="stable")[: p.yaw_search_explained]
+        mw, valid = padded(None)
         score = np.zeros(len(steps))
         score[top] = fwd[top] * images.explained_batch(mw[top], valid[top], p.coarse_sigma_px)
         k = int(np.argmax(score))
@@ -894,17 +912,23 @@ class PoseEstimator:
         rz = _rot_z(steps)
         rots = np.matmul(rz[None], rot[:, None]).reshape(h * k, 3, 3)
         trs = (np.einsum("kij,hj->hki", rz, tr - c) + c[:, None]).reshape(h * k, 3)
-        pad, valid, _cen = self._visible_padded(self._views(rots, trs))
-        mw = _turn(rots, self.model.positions[pad]) + trs[:, None]
-        dd = images.distances(mw.reshape(-1, 3)).reshape(h * k, -1, 2)
+        views = self._views(rots, trs)
+        pad, valid, _cen = self._visible_padded(views)
+        fp, fv = pad, valid
+        if p.yaw_search_points is not None:
+            sp, sv = self._subset_padded(p.yaw_search_points)
+            fp, fv = sp[views], sv[views]
+        mf = _turn(rots, self.model.positions[fp]) + trs[:, None]
+        dd = images.distances(mf.reshape(-1, 3)).reshape(h * k, -1, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
-        fwd = ((g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))).reshape(h, k)
+        fwd = ((g * fv[..., None]).sum(axis=(1, 2)) / (2 * fv.sum(1))).reshape(h, k)
         # The image edges explained only for each one's likeliest turns (the others score 0).
         top = np.argsort(-fwd, axis=1, kind="stable")[:, : p.yaw_search_explained]
         top = (np.arange(h)[:, None] * k + top).reshape(-1)
+        mw = _turn(rots[top], self.model.positions[pad[top]]) + trs[top, None]
         score = np.zeros(h * k)
         score[top] = fwd.reshape(-1)[top] * images.explained_batch(
-            mw[top], valid[top], p.coarse_sigma_px
+            mw, valid[top], p.coarse_sigma_px
         )
         best = np.arange(h) * k + np.argmax(score.reshape(h, k), axis=1)
         return rots[best], trs[best]
@@ -987,7 +1011,8 @@ class PoseEstimator:
             a3, b3, has = self._normal_3d_batch(rot, tr, scene, gate, c)
             a, b = a + a3, b3
             if cap is not None:
-                fine = (self._fine_pad[views], self._fine_valid[views])
+                fine_pad, fine_valid = self._subset_padded(p.fine_points)
+                fine = (fine_pad[views], fine_valid[views])
                 a2, b2 = self._normal_2d_batch(rot, tr, images, cap, c, fine)
                 a, b = a + a2, b + b2
             else:
