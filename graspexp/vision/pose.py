@@ -258,7 +258,8 @@ class _Images:
 
     def set_region(self, world: np.ndarray, radius_px: float) -> None:
         """The object's image region: within radius_px of the projections of world points
-        (n, 3); its edge pixels are what a hypothesis must explain. Per image: the crop box
+        (n, 3), by a distance transform (3 x 3 chamfer approximation of the Euclidean
+        distance); its edge pixels are what a hypothesis must explain. Per image: the crop box
         (u0, v0, u1, v1) and the edge pixels (k, 2) as integer (u, v) inside it."""
         self.region = []
         xr = self.rect(world)
@@ -273,13 +274,12 @@ class _Images:
             if u1 - u0 < 2 or v1 - v0 < 2:
                 self.region.append(((0, 0, 1, 1), np.zeros((0, 2), int)))
                 continue
-            mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
+            free = np.full((v1 - v0, u1 - u0), 255, np.uint8)
             ij = np.round(uv).astype(int) - [u0, v0]
             ok = (ij[:, 0] >= 0) & (ij[:, 0] < u1 - u0) & (ij[:, 1] >= 0) & (ij[:, 1] < v1 - v0)
-            mask[ij[ok, 1], ij[ok, 0]] = 1
-            k = 2 * int(radius_px) + 1
-            mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-            vs, us = np.nonzero((mask > 0) & edge[v0:v1, u0:u1])
+            free[ij[ok, 1], ij[ok, 0]] = 0
+            near = cv2.distanceTransform(free, cv2.DIST_L2, 3) <= int(radius_px)
+            vs, us = np.nonzero(near & edge[v0:v1, u0:u1])
             self.region.append(((int(u0), int(v0), u1, v1), np.stack([us, vs], 1)))
 
     def sample(self, cam: int, uv: np.ndarray) -> np.ndarray:
