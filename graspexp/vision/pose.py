@@ -313,7 +313,7 @@ class _Images:
             cw, ch = u1 - u0, v1 - v0
             ok = valid & (ij[..., 0] >= 0) & (ij[..., 0] < cw) & (ij[..., 1] >= 0)
             ok &= ij[..., 1] < ch
-            hh, nn = np.nonzero(ok)
+            hh, nn = np.divmod(np.flatnonzero(ok), ok.shape[1])
             stride = ch + k // 2 + 1
             canvas = np.zeros((nh * stride, cw), np.uint8)
             canvas[hh * stride + ij[hh, nn, 1], ij[hh, nn, 0]] = 1
@@ -609,8 +609,9 @@ class PoseEstimator:
         pair = np.abs(dz, out=dz) < p.vote_height
         cos = np.matmul(sub.tangents[None], mt.transpose(0, 2, 1))  # (H, S, N)
         pair &= np.abs(cos, out=cos) > self._cos_gate
-        hh, si, ni = np.nonzero(pair)
         n_m = m.shape[1]
+        hs, ni = np.divmod(np.flatnonzero(pair), n_m)  # np.nonzero's order, ~4x faster in 3-D
+        hh, si = np.divmod(hs, len(s))
         dxy = np.take(s[:, :2], si, axis=0) - np.take(m[..., :2].reshape(-1, 2), hh * n_m + ni, 0)
         lo = s[:, :2].min(0) - self.radius - 0.02
         nb = np.ceil((s[:, :2].max(0) + self.radius + 0.02 - lo) / p.vote_bin).astype(int)
