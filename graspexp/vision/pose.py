@@ -65,7 +65,7 @@ class PoseParams:
     nms_distance: float = 0.01
     nms_angle_deg: float = 15.0
     coarse_icp: bool = False
-    coarse_explained: int = 40
+    coarse_explained: int = 16
     coarse_yaw_offsets_deg: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
     batched: bool = True
     coarse_points: int = 100
