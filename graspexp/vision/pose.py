@@ -191,6 +191,18 @@ def _exp_so3(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(th) * k + (1 - np.cos(th)) * (k @ k)
 
 
+def _exp_so3_batch(w: np.ndarray) -> np.ndarray:
+    """`_exp_so3` of rotation vectors w (H, 3): rotation matrices (H, 3, 3) (Rodrigues)."""
+    th = np.linalg.norm(w, axis=1)
+    small = th < 1e-12
+    k = _skew(w / np.where(small, 1.0, th)[:, None])
+    s = np.where(small, 0.0, np.sin(th))[:, None, None]
+    c = np.where(small, 0.0, 1 - np.cos(th))[:, None, None]
+    out = np.eye(3) + s * k + c * np.matmul(k, k)
+    out[small] = np.eye(3) + _skew(w[small])
+    return out
+
+
 def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """img (h, w) or (h, w, c) sampled at float pixels (u, v) (n,), clamped to the border;
     returns (n,) or (n, c) float64."""
@@ -1021,10 +1033,10 @@ class PoseEstimator:
             if not active.any():
                 break
             delta = -np.linalg.solve(a, b[..., None])[..., 0]
-            for k in np.flatnonzero(active):
-                dr = _exp_so3(delta[k, :3])
-                rot[k] = dr @ rot[k]
-                tr[k] = dr @ (tr[k] - c[k]) + c[k] + delta[k, 3:]
+            k = np.flatnonzero(active)
+            dr = _exp_so3_batch(delta[k, :3])
+            rot[k] = np.matmul(dr, rot[k])
+            tr[k] = np.einsum("hij,hj->hi", dr, tr[k] - c[k]) + c[k] + delta[k, 3:]
         return rot, tr
 
     def _final_scores(self, rot, tr, scene: Descriptors, scene_tree: cKDTree, images):
