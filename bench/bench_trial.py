@@ -1,8 +1,10 @@
 """Trial cost against its physics: a short real run (vision, planner, robot, log), with the time
 of the bare mj_step calls it makes measured in the same run.
 
-The goal (issue 5): a trial costs within twice its physics stepping time. Ratios are what to
-compare across machines; absolute times are information only.
+The goal (issue 5): a trial costs within twice its physics stepping time, measured as the trials'
+own wall time (their records' wall_s) plus the writing of their log, against the bare mj_step
+time; the run's whole wall time (with the start-up: scene, visual model, renderer) is printed
+beside it. Ratios are what to compare across machines; absolute times are information only.
 """
 
 from __future__ import annotations
@@ -71,7 +73,10 @@ def main() -> None:
     print(f"   simulated time      {summary['sim_s']:8.1f} s")
     print(f"   wall time           {wall:8.2f} s   ({summary['trials'] / wall:.1f} trials/s)")
     print(f"   bare mj_step        {steps.seconds:8.2f} s   ({steps.calls} calls)")
-    print(f"   wall / mj_step      {wall / steps.seconds:8.2f}     (goal: <= 2)")
+    own = summary["trial_wall_s"] + timing.get("logging_s", 0.0)
+    print(f"   wall / mj_step      {wall / steps.seconds:8.2f}     (the run, start-up included)")
+    print(f"   trials' own time    {own:8.2f} s   (their wall time and the log writing)")
+    print(f"   trials / mj_step    {own / steps.seconds:8.2f}     (goal: <= 2)")
     for key in ("physics_s", "perception_s", "planning_s", "logging_s"):
         share = timing.get(key, 0.0) / wall
         print(f"   {key[:-2]:<19} {timing.get(key, 0.0):8.2f} s   ({100 * share:4.1f}% of wall)")

@@ -33,7 +33,7 @@ import numpy as np
 
 from graspexp import report
 from graspexp.errors import ConfigError, GraspexpError
-from graspexp.log import RunLog, TrialLog, read_trials
+from graspexp.log import RunLog, TrialLog
 
 LOG_NAME = "trials.mcap"
 SUMMARY_NAME = "summary.json"
@@ -279,6 +279,14 @@ def run(spec: RunSpec, *, resume: bool = False, progress: bool | None = None) ->
     A run folder that already holds a log is refused unless `resume`. Progress goes to stderr
     when it is a terminal (or when `progress` says so).
     """
+    return run_with_records(spec, resume=resume, progress=progress)[0]
+
+
+def run_with_records(
+    spec: RunSpec, *, resume: bool = False, progress: bool | None = None
+) -> tuple[dict, list[dict]]:
+    """`run`, also returning the log's trial records (those the writer recovered and wrote,
+    as `read_trials` reads them back), from which the summary is computed."""
     _refuse_existing(spec, resume)
     spec.run_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -311,14 +319,14 @@ def run(spec: RunSpec, *, resume: bool = False, progress: bool | None = None) ->
                 _run_workers(spec, chains, emit)
         finally:
             bar.close()
-    records = read_trials(spec.log_path)
+        records = log.trials
     summary = summarize_run(
         spec, records, wall_s=time.perf_counter() - t0, session_trials=bar.new, logging_s=logging_s
     )
     tmp = spec.summary_path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(summary, indent=2) + "\n")
     tmp.replace(spec.summary_path)
-    return summary
+    return summary, records
 
 
 def _run_workers(spec: RunSpec, chains: list[ChainState], emit) -> None:
@@ -515,8 +523,8 @@ def learn(
     )  # fmt: skip
     _refuse_existing(spec, resume)  # before building anything
     initial = ensure_initial_density(obj, initial_path, config_dict)
-    summary = run(spec, resume=resume, progress=progress)
-    grasps = [r["grasp_in_object"] for r in read_trials(spec.log_path) if r["outcome"] == "s"]
+    summary, records = run_with_records(spec, resume=resume, progress=progress)
+    grasps = [r["grasp_in_object"] for r in records if r["outcome"] == "s"]
     if not grasps:
         raise GraspexpError(
             f"{spec.log_path}: no successful grasp in {summary['trials']} trials: "
