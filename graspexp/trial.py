@@ -39,6 +39,12 @@ SUPERVISOR_TURN_RAD = np.radians(8.0)
 #: After this many trials in a row without an inverse-kinematics solution the supervisor moves
 #: the object (it lies out of the arm's reach for the density's grasps).
 MAX_NO_IK_STREAK = 25
+#: After this many trials in a row in which no grasp was executed (each was out of reach or
+#: rejected by the planner) the supervisor moves the object: it lies where the density offers
+#: no grasp the robot can try, and nothing else would ever move it. (In the pan's initial row
+#: about one trial in nine executes a grasp, so 200 idle trials in a row do not happen by
+#: chance in a pose that has executable grasps.)
+MAX_IDLE_STREAK = 200
 #: A new stereo pair shows an unchanged scene when at most UNCHANGED_PIXELS pixels of each image
 #: differ from the pair of the standing estimate by more than UNCHANGED_LEVELS (of 255) in a
 #: colour channel; the estimate then stands. (Re-rendering an unchanged scene changes no pixel
@@ -104,6 +110,7 @@ class GraspTrials:
         self.estimate: Pose | None = None
         self._seen: tuple[np.ndarray, np.ndarray, Pose] | None = None  # the estimate's images
         self.no_ik_streak = 0
+        self.idle_streak = 0
         self.handlers = {
             "estimate_pose": self.estimate_pose,
             "sample_grasp": self.sample_grasp,
@@ -143,12 +150,19 @@ class GraspTrials:
         estimate_used = self.estimate
         self.start = result.restart
         self.relocate = result.relocate or self._supervisor_relocates
-        if result.reason == "no_ik":
-            self.no_ik_streak += 1
-            if self.no_ik_streak >= MAX_NO_IK_STREAK:
-                self.relocate, self.no_ik_streak = True, 0
-        else:
-            self.no_ik_streak = 0
+        self.no_ik_streak = self.no_ik_streak + 1 if result.reason == "no_ik" else 0
+        # No grasp executed: rejected by the planner (E_p) or out of reach.
+        idle = result.outcome == "e_p" or result.reason == "no_ik"
+        self.idle_streak = self.idle_streak + 1 if idle else 0
+        if not self.relocate and (
+            self.no_ik_streak >= MAX_NO_IK_STREAK or self.idle_streak >= MAX_IDLE_STREAK
+        ):
+            why = "out of reach" if self.no_ik_streak >= MAX_NO_IK_STREAK else "no executable grasp"
+            ctx.events["supervisor_moves_object"] = why
+            tlog.text(float(d.time) - ctx.t0, f"the supervisor moves the object ({why})", 2)
+            self.relocate = True
+        if self.relocate:
+            self.no_ik_streak = self.idle_streak = 0
         if result.restart == self.fsm.initial or self.relocate:
             self.estimate = None
         if self.relocate:

@@ -186,3 +186,19 @@ def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_a
     assert not ev.get("unchanged_scene")
     assert np.linalg.norm(third.position - moved.position) < 0.005
     assert np.linalg.norm(third.position - first.position) > 0.0005  # a new estimate
+
+
+def test_the_supervisor_moves_an_object_that_offers_no_executable_grasp(
+    tmp_path, config, monkeypatch
+):
+    """Trials in a row rejected by the planner (or out of reach) leave the object where it is;
+    after MAX_IDLE_STREAK of them the supervisor moves it, and says so in the record."""
+    from graspexp import trial as trial_module
+
+    monkeypatch.setattr(trial_module, "MAX_IDLE_STREAK", 3)
+    runner = staged(tmp_path, config, [0.0, 0.15, -0.04])  # into the floor: always E_p
+    recs = [run_one(runner, seed)[0] for seed in range(3)]
+    assert [r["reason"] for r in recs] == ["planner_collision_floor"] * 3
+    assert "supervisor_moves_object" not in recs[0] and "supervisor_moves_object" not in recs[1]
+    assert recs[2]["supervisor_moves_object"] == "no executable grasp"
+    assert runner.relocate and runner.idle_streak == 0
