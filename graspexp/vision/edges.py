@@ -132,27 +132,37 @@ class Descriptors(NamedTuple):
             return cls(z["positions"], z["tangents"], z["colours"])
 
 
+def _corners(x: np.ndarray, y: np.ndarray, h: int, w: int):
+    """Bilinear sampling of an (h, w) grid at float pixels (x, y) (n,), clamped to the border:
+    the flat index (n,) of each sample's top-left grid point and its fractions fx, fy (n,)."""
+    x = np.clip(x, 0.0, w - 1.001)
+    y = np.clip(y, 0.0, h - 1.001)
+    x0 = x.astype(np.int32)
+    y0 = y.astype(np.int32)
+    return y0 * w + x0, x - x0, y - y0
+
+
+def _blend(a, b, c, d, fx, fy):
+    """The bilinear blend of the four corner values (top-left, top-right, bottom-left,
+    bottom-right) with the fractions fx, fy of `_corners`."""
+    return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+
+
 def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float | None = None):
     """img (h, w) or (h, w, c) sampled at float coordinates (n,), clamped to the border.
 
     With `scale`, the gathered values are first converted to float32 and multiplied by it
     (the same as sampling img.astype(float32) * scale, without converting the whole image)."""
     h, w = img.shape[:2]
-    x = np.clip(x, 0.0, w - 1.001)
-    y = np.clip(y, 0.0, h - 1.001)
-    x0 = x.astype(np.int32)
-    y0 = y.astype(np.int32)
-    fx = x - x0
-    fy = y - y0
+    i, fx, fy = _corners(x, y, h, w)
     if img.ndim == 3:
         fx = fx[:, None]
         fy = fy[:, None]
     flat = img.reshape(h * w, *img.shape[2:])
-    i = y0 * w + x0
     a, b, c, d = (np.take(flat, j, axis=0) for j in (i, i + 1, i + w, i + w + 1))
     if scale is not None:
         a, b, c, d = (v.astype(np.float32) * scale for v in (a, b, c, d))
-    return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+    return _blend(a, b, c, d, fx, fy)
 
 
 class _Gradient(NamedTuple):
@@ -192,17 +202,11 @@ class _Gradient(NamedTuple):
         """The float32 magnitude sampled bilinearly at float pixels (x, y) (n,), clamped to
         the border (as `_bilinear` samples an image of it); (n,) float64."""
         h, w = self.gx.shape[:2]
-        x = np.clip(x, 0.0, w - 1.001)
-        y = np.clip(y, 0.0, h - 1.001)
-        x0 = x.astype(np.int32)
-        y0 = y.astype(np.int32)
-        fx = x - x0
-        fy = y - y0
-        i = y0 * w + x0
+        i, fx, fy = _corners(x, y, h, w)
         a, b, c, d = (
             np.sqrt(self._top(j).astype(np.float32)) for j in (i, i + 1, i + w, i + w + 1)
         )
-        return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+        return _blend(a, b, c, d, fx, fy)
 
 
 def _colour_gradient(image: np.ndarray) -> _Gradient:

@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from graspexp import se3
 from graspexp.vision.camera import StereoCalibration
-from graspexp.vision.edges import Descriptors, StereoEdges
+from graspexp.vision.edges import Descriptors, StereoEdges, _blend, _corners
 from graspexp.vision.model import ViewModel
 
 __all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
@@ -207,20 +207,14 @@ def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """img (h, w) or (h, w, c) sampled at float pixels (u, v) (n,), clamped to the border;
     returns (n,) or (n, c) float64."""
     h, w = img.shape[:2]
-    u = np.clip(u, 0.0, w - 1.001)
-    v = np.clip(v, 0.0, h - 1.001)
-    u0 = u.astype(np.int32)
-    v0 = v.astype(np.int32)
-    fu = u - u0
-    fv = v - v0
-    i = v0 * w + u0
+    i, fu, fv = _corners(u, v, h, w)
     if img.ndim == 2:
         flat = img.reshape(-1)
     else:
         flat = img.reshape(h * w, -1)
         fu, fv = fu[:, None], fv[:, None]
     a, b, c, d = (np.take(flat, j, axis=0) for j in (i, i + 1, i + w, i + w + 1))
-    return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
+    return _blend(a, b, c, d, fu, fv)
 
 
 class _Images:
