@@ -26,6 +26,7 @@ import json
 import math
 import time
 import zlib
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -1015,6 +1016,12 @@ def _findings(runs, models) -> list[str]:
                         parts.append(f"median position error {1000 * np.median(e[:, 0]):.1f} mm "
                                      f"in {outcome} trials")  # fmt: skip
             parts += _resting_finding(recs, obj, models)
+            moved = Counter(r["supervisor_moves_object"] for r in recs
+                            if r.get("supervisor_moves_object"))  # fmt: skip
+            if moved:
+                parts.append(f"the supervisor moved the object {sum(moved.values())} times "
+                             f"({_reasons_text(dict(moved), 2)}) besides the pose estimation "
+                             "failures")  # fmt: skip
             if c.ignored:
                 parts.append(f"{c.ignored} of {len(recs)} trials were ignored "
                              f"({_reasons_text(report.reasons(recs, 'ignored'), 2)})")  # fmt: skip

@@ -216,6 +216,17 @@ def test_rates_outside_their_interval_are_named_against_the_papers():
     assert "above the paper's 0.333" in high and "above the paper's 0.538" in high
 
 
+def test_findings_count_the_supervisors_moves():
+    recs = [{"outcome": "e_p", "reason": "planner_collision_floor"} for _ in range(5)]
+    recs[4]["supervisor_moves_object"] = "no executable grasp"
+    moved = {"supervisor_moves_object": "out of reach"}
+    recs.append({"outcome": "ignored", "reason": "no_ik", **moved})
+    runs = {"pan": {"initial": reproduce.RunData("pan", "initial", recs, None)}}
+    text = "\n".join(reproduce._findings(runs, {}))
+    assert "the supervisor moved the object 2 times" in text
+    assert "no executable grasp 1 (50%)" in text and "out of reach 1 (50%)" in text
+
+
 def test_row_seeds_are_distinct_and_stable():
     seeds = {(o, r): reproduce.row_seed(0, o, r) for o in PAPER_COUNTS for r in MODES}
     assert len(set(seeds.values())) == len(seeds)
