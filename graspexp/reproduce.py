@@ -1019,7 +1019,9 @@ def _findings(runs, models) -> list[str]:
             moved = Counter(r["supervisor_moves_object"] for r in recs
                             if r.get("supervisor_moves_object"))  # fmt: skip
             if moved:
-                parts.append(f"the supervisor moved the object {sum(moved.values())} times "
+                n = sum(moved.values())
+                times = "once" if n == 1 else f"{n} times"
+                parts.append(f"the supervisor moved the object {times} "
                              f"({_reasons_text(dict(moved), 2)}) besides the pose estimation "
                              "failures")  # fmt: skip
             if c.ignored:

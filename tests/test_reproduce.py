@@ -223,7 +223,7 @@ def test_findings_count_the_supervisors_moves():
     recs.append({"outcome": "ignored", "reason": "no_ik", **moved})
     runs = {"pan": {"initial": reproduce.RunData("pan", "initial", recs, None)}}
     text = "\n".join(reproduce._findings(runs, {}))
-    assert "the supervisor moved the object 2 times" in text
+    assert "the supervisor moved the object 2 times (" in text
     assert "no executable grasp 1 (50%)" in text and "out of reach 1 (50%)" in text
 
 
