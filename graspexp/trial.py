@@ -11,7 +11,8 @@ same estimate, and after an error that may have moved the object it estimates an
 What the robot knows: the images (pose estimate), its joint encoders, the F/T sensor, the
 finger gap. What only the supervisor knows (ground truth): the object's true pose and the true
 contacts; the supervisor uses them to report collisions the robot missed, and to re-place the
-object when it lands out of reach or out of view. Nothing of it reaches the estimate, the
+object when it lands out of reach or out of view, or when no grasp could be executed for a long
+streak of trials (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). Nothing of it reaches the estimate, the
 density or the planner.
 """
 
@@ -163,10 +164,9 @@ class GraspTrials:
             self.relocate = True
         if self.relocate:
             self.no_ik_streak = self.idle_streak = 0
+            self._seen = None
         if result.restart == self.fsm.initial or self.relocate:
             self.estimate = None
-        if self.relocate:
-            self._seen = None
         record = {
             "outcome": result.outcome,
             "reason": result.reason,
