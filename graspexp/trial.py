@@ -421,8 +421,17 @@ class GraspTrials:
 
 def _unchanged(before: np.ndarray, after: np.ndarray) -> bool:
     """Whether two renders of one camera (RGB uint8) show the same scene (see UNCHANGED_*)."""
-    changed = cv2.absdiff(before, after).max(axis=2) > UNCHANGED_LEVELS
-    return int(np.count_nonzero(changed)) <= UNCHANGED_PIXELS
+    diff = cv2.absdiff(before, after)
+    # Channels over the level first: a pixel counts once per channel over it, so at most
+    # UNCHANGED_PIXELS such channels is unchanged and more than 3 times as many is changed.
+    over = cv2.threshold(diff.reshape(diff.shape[0], -1), UNCHANGED_LEVELS, 255,
+                         cv2.THRESH_BINARY)[1]  # fmt: skip
+    channels = cv2.countNonZero(over)
+    if channels <= UNCHANGED_PIXELS or channels > 3 * UNCHANGED_PIXELS:
+        return channels <= UNCHANGED_PIXELS
+    r, g, b = cv2.split(diff)
+    pixels = cv2.threshold(cv2.max(cv2.max(r, g), b), UNCHANGED_LEVELS, 255, cv2.THRESH_BINARY)[1]
+    return cv2.countNonZero(pixels) <= UNCHANGED_PIXELS
 
 
 def make_runner(spec, worker: int) -> GraspTrials:

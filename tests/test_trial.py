@@ -188,6 +188,32 @@ def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_a
     assert np.linalg.norm(third.position - first.position) > 0.0005  # a new estimate
 
 
+def test_unchanged_counts_pixels_over_the_level_in_any_channel():
+    """The rule of UNCHANGED_LEVELS / UNCHANGED_PIXELS, at its boundaries, and against a
+    direct per-pixel count on random changes."""
+    from graspexp.trial import UNCHANGED_LEVELS, UNCHANGED_PIXELS, _unchanged
+
+    rng = np.random.default_rng(0)
+    base = rng.integers(30, 200, (48, 64, 3), dtype=np.uint8)
+
+    def changed(pixels, channels, by):
+        img = base.copy()
+        rows, cols = np.divmod(rng.choice(48 * 64, pixels, replace=False), 64)
+        img[rows, cols, :channels] += np.uint8(by)
+        return img
+
+    over = UNCHANGED_LEVELS + 1
+    assert _unchanged(base, changed(200, 3, UNCHANGED_LEVELS))  # at the level: not a change
+    assert _unchanged(base, changed(UNCHANGED_PIXELS, 3, over))
+    assert not _unchanged(base, changed(UNCHANGED_PIXELS + 1, 1, over))
+    assert not _unchanged(base, changed(UNCHANGED_PIXELS + 1, 3, over))
+    for _ in range(200):
+        img = changed(int(rng.integers(0, 12)), int(rng.integers(1, 4)), int(rng.integers(1, 20)))
+        diff = np.abs(img.astype(int) - base.astype(int)).max(axis=2)
+        assert _unchanged(base, img) == (np.count_nonzero(diff > UNCHANGED_LEVELS)
+                                         <= UNCHANGED_PIXELS)  # fmt: skip
+
+
 def test_the_supervisor_moves_an_object_that_offers_no_executable_grasp(
     tmp_path, config, monkeypatch
 ):
