@@ -185,6 +185,13 @@ class GraspTrials:
         }
         return record
 
+    def prepare(self) -> None:
+        """Build now what the first trial would otherwise build: the renderer and the visual
+        model of perception, and the density's search index. (One-time start-up, so that a
+        trial's wall time is the cost of the trial.)"""
+        self.perception.estimator  # noqa: B018
+        self.density.cutoff_radius  # noqa: B018
+
     def shutdown(self) -> None:
         """Free the renderer and the scene."""
         if self._perception is not None:
@@ -435,5 +442,7 @@ def _unchanged(before: np.ndarray, after: np.ndarray) -> bool:
 
 
 def make_runner(spec, worker: int) -> GraspTrials:
-    """The experiment's runner factory (RunSpec.runner)."""
-    return GraspTrials(spec, worker)
+    """The experiment's runner factory (RunSpec.runner): a runner ready for its first trial."""
+    runner = GraspTrials(spec, worker)
+    runner.prepare()
+    return runner
