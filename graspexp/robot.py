@@ -326,14 +326,15 @@ class Kinematics:
 
     def _solve_closed_form(self, target: Pose, seed: np.ndarray | None) -> IKSolution | None:
         ref = self.home if seed is None else np.asarray(seed, dtype=float)
-        cand = self.solutions(target)
+        rot = _rotation_rows(target.quaternion)
+        cand = _closed_form_rows(self._geometry, target.position, rot, self.lower, self.upper)
         if len(cand) == 0:
             return None
         order = np.argsort(np.max(np.abs(cand - ref), axis=1), kind="stable")
         cfg = self.cfg
         for i in order:
             q = cand[i]
-            ep, er = self._errors(target, q)
+            ep, er = self._errors_rows(target.position, rot, q)
             if ep < cfg.position_tolerance and er < cfg.rotation_tolerance:
                 return IKSolution(q, ep, er, 0, int(i))
             # Numerical round-off near a singularity: a few DLS steps from the branch.
@@ -344,14 +345,19 @@ class Kinematics:
 
     def _errors(self, target: Pose, q: np.ndarray) -> tuple[float, float]:
         """Position (m) and rotation (rad) error of fk(q) against target."""
+        return self._errors_rows(target.position, _rotation_rows(target.quaternion), q)
+
+    def _errors_rows(self, position, rot: list[list[float]], q: np.ndarray):
+        """`_errors` against a target rotation given as rows (see `_rotation_rows`)."""
         self.data.qpos[self.ids.arm_qpos] = q
         mujoco.mj_kinematics(self.model, self.data)
         s = self.ids.tcp_site
-        ep = float(np.linalg.norm(self.data.site_xpos[s] - np.asarray(target.position)))
-        r = self.data.site_xmat[s].reshape(3, 3).T @ quat_to_matrix(
-            np.asarray(target.quaternion, dtype=float)
-        )
-        er = math.acos(min(max(0.5 * (float(np.trace(r)) - 1.0), -1.0), 1.0))
+        x, y, z = self.data.site_xpos[s].tolist()
+        px, py, pz = (float(v) for v in position)
+        ep = math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2)
+        m = self.data.site_xmat[s].tolist()  # row-major 3 x 3
+        trace = sum(m[3 * i + j] * rot[i][j] for i in range(3) for j in range(3))  # tr(M^T R)
+        er = math.acos(min(max(0.5 * (trace - 1.0), -1.0), 1.0))
         return ep, er
 
     def solve_or_raise(self, target: Pose, seed: np.ndarray | None = None) -> IKSolution:
@@ -369,11 +375,14 @@ class Kinematics:
         """
         start = self.fk(start_q)
         length = float(np.linalg.norm(np.asarray(target.position) - start.position))
-        k = max(1, int(np.ceil(length / step)))
+        # (1e-9 of slack: a line of exactly n steps, up to round-off, has n waypoints)
+        k = max(1, math.ceil(length / step * (1.0 - 1e-9)))
         out = [np.asarray(start_q, dtype=float)]
+        end = np.asarray(target.position, dtype=float)
+        quat = np.asarray(target.quaternion, dtype=float)
         for i in range(1, k + 1):
-            p = start.position + (np.asarray(target.position) - start.position) * (i / k)
-            sol = self.solve(Pose(p, np.asarray(target.quaternion)), out[-1], seeds=1)
+            p = start.position + (end - start.position) * (i / k)
+            sol = self.solve(Pose(p, quat), out[-1], seeds=1)
             if sol is None or np.max(np.abs(sol.q - out[-1])) > 0.3:
                 return None
             out.append(sol.q)
@@ -462,13 +471,30 @@ def _wrap_into(angle: float, lo: float, hi: float) -> list[float]:
     return out
 
 
+def _rotation_rows(quaternion) -> list[list[float]]:
+    """The rotation matrix of a unit quaternion (w, x, y, z) as three rows of floats."""
+    w, x, y, z = (float(v) for v in quaternion)
+    return [
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ]
+
+
 def _closed_form(g: _WristGeometry, target: Pose, lower: np.ndarray, upper: np.ndarray):
     """Joint solutions (k, 6) of tcp_to_world `target` within [lower, upper]: two shoulder
     branches (q1) x two elbow branches (q3) x two wrist branches (q5 sign), joints 4 and 6
     at every 2 pi shift their ranges allow."""
+    return _closed_form_rows(g, target.position, _rotation_rows(target.quaternion), lower, upper)
+
+
+def _closed_form_rows(g: _WristGeometry, position, rot, lower: np.ndarray, upper: np.ndarray):
+    """`_closed_form` of the TCP at `position` with the rotation `rot` (rows of floats; plain
+    float arithmetic: this runs once per waypoint of every approach line)."""
     lo, hi = lower.tolist(), upper.tolist()
-    rot = quat_to_matrix(np.asarray(target.quaternion, dtype=float))
-    wx, wy, wz = (np.asarray(target.position, dtype=float) - g.tool * rot[:, 2]).tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+    px, py, pz = (float(v) for v in position)
+    wx, wy, wz = px - g.tool * r02, py - g.tool * r12, pz - g.tool * r22
     rho2 = wx * wx + wy * wy
     if rho2 < g.offset**2:
         return np.zeros((0, 6))
@@ -495,17 +521,27 @@ def _closed_form(g: _WristGeometry, target: Pose, lower: np.ndarray, upper: np.n
             if not (inside(q1, 0) and inside(q2, 1) and inside(q3, 2)):
                 continue
             ca, sa = math.cos(q2 + q3), math.sin(q2 + q3)
-            r03 = np.array([[c1 * ca, -s1, c1 * sa], [s1 * ca, c1, s1 * sa], [-sa, 0.0, ca]])
-            m = (r03.T @ rot).tolist()  # = Rz(q4) Ry(q5) Rz(q6)
-            sb = math.hypot(m[0][2], m[1][2])
+            # m = R03^T rot = Rz(q4) Ry(q5) Rz(q6); R03's columns are
+            # (c1 ca, s1 ca, -sa), (-s1, c1, 0) and (c1 sa, s1 sa, ca).
+            a0, a1, a2 = c1 * ca, s1 * ca, -sa
+            b0, b1 = -s1, c1
+            e0, e1, e2 = c1 * sa, s1 * sa, ca
+            m00 = a0 * r00 + a1 * r10 + a2 * r20
+            m02 = a0 * r02 + a1 * r12 + a2 * r22
+            m10 = b0 * r00 + b1 * r10
+            m12 = b0 * r02 + b1 * r12
+            m20 = e0 * r00 + e1 * r10 + e2 * r20
+            m21 = e0 * r01 + e1 * r11 + e2 * r21
+            m22 = e0 * r02 + e1 * r12 + e2 * r22
+            sb = math.hypot(m02, m12)
             if sb < 1e-9:  # wrist straight: only q4 + q6 matters, q4 = 0 (q5 = pi is beyond
-                if m[2][2] < 0.0:  # joint 5's range)
+                if m22 < 0.0:  # joint 5's range)
                     continue
-                wrists = [(0.0, 0.0, math.atan2(m[1][0], m[0][0]))]
+                wrists = [(0.0, 0.0, math.atan2(m10, m00))]
             else:
-                q4 = math.atan2(m[1][2], m[0][2])
-                q5 = math.atan2(sb, m[2][2])
-                q6 = math.atan2(m[2][1], -m[2][0])
+                q4 = math.atan2(m12, m02)
+                q5 = math.atan2(sb, m22)
+                q6 = math.atan2(m21, -m20)
                 wrists = [(q4, q5, q6), (q4 + math.pi, -q5, q6 + math.pi)]
             for q4, q5, q6 in wrists:
                 if not inside(q5, 4):

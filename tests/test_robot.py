@@ -173,6 +173,27 @@ def test_damped_least_squares_ik_agrees_with_the_closed_form(scene):
         assert np.min(np.max(np.abs(branches - s.q), axis=1)) < 0.05
 
 
+def test_a_straight_line_has_one_waypoint_per_step_and_keeps_its_orientation(scene):
+    """`line` from a pre-grasp 0.1 m above a grasp, in 0.01 m steps: 10 steps (round-off in
+    the start's forward kinematics does not add an eleventh), on the segment, orientation
+    held, each waypoint near the previous one."""
+    r = Robot(scene)
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        grasp = Pose(np.array([rng.uniform(0.3, 0.6), rng.uniform(-0.3, 0.3), 0.05]), TOP_DOWN)
+        pre = grasp @ Pose(np.array([0.0, 0.0, -0.1]), np.array([1.0, 0.0, 0.0, 0.0]))
+        start = r.kin.solve(pre, scene.arm_q())
+        assert start is not None
+        way = r.kin.line(start.q, grasp, 0.01)
+        assert way is not None and len(way) == 11
+        assert np.max(np.abs(np.diff(way, axis=0))) < 0.3
+        for i, q in enumerate(way):
+            tcp = r.kin.fk(q)
+            expect = pre.position + (grasp.position - pre.position) * i / 10
+            assert np.linalg.norm(tcp.position - expect) < 3e-4
+            assert quat_angle(tcp.quaternion, grasp.quaternion) < 3e-3
+
+
 def test_ik_jacobian_matches_finite_differences(scene):
     """mj_jacSite (used by the IK) against finite differences of the forward kinematics."""
     r = Robot(scene)
