@@ -552,6 +552,12 @@ def _closed_form_rows(g: _WristGeometry, position, rot, lower: np.ndarray, upper
     return np.clip(np.array(out, dtype=float).reshape(-1, 6), lower, upper)
 
 
+def _squared_norms(r: np.ndarray) -> tuple[float, float]:
+    """|r[:3]|^2 and |r[3:]|^2 of a wrench (6,) (in floats: this runs every physics step)."""
+    a, b, c, x, y, z = r.tolist()
+    return a * a + b * b + c * c, x * x + y * y + z * z
+
+
 # --- the robot --------------------------------------------------------------------------------
 
 
@@ -679,45 +685,52 @@ class Robot:
         gap_log = np.empty(k)
         res_log = np.empty((k, 6))
         ctrl = d.ctrl
-        qpos = d.qpos
-        sens = d.sensordata
-        arm_ctrl = self._arm_ctrl
+        arm_ctrl = ctrl[self._arm_ctrl]  # views into the live buffers
+        sens = d.sensordata[self._sens]  # F/T reading (6) and the gripper's motion (6)
+        ft = sens[:6]
         arm_q = self.ids.arm_qpos
+        q0 = int(arm_q[0])
+        arm_qpos = (  # a view when the joints' qpos are consecutive (they are for the arm)
+            d.qpos[q0 : q0 + 6] if np.array_equal(arm_q, np.arange(q0, q0 + 6)) else None
+        )
         w = self._residual_map
         f2, t2 = (
             (self._f2, self._t2) if thresholds is None else (thresholds[0] ** 2, thresholds[1] ** 2)
         )
-        sl = self._sens
         gi = self._grip_ctrl
         gap_i = self.ids.finger_gap
+        sensordata = d.sensordata
         noisy = bool(self._noise.any())
         step = mujoco.mj_step
         ended = "done"
         collision = None
         j = 0
+        r = None
         for i in range(n):
-            ctrl[arm_ctrl] = arm[i]
+            arm_ctrl[:] = arm[i]
             ctrl[gi] = gaps[i]
             step(m, d, steps)
             if monitor:
-                r = w @ sens[sl]
+                r = w @ sens
                 if noisy:
                     r += self.rng.normal(0.0, 1.0, 6) * self._noise
-                rf = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
-                rt = r[3] * r[3] + r[4] * r[4] + r[5] * r[5]
+                rf, rt = _squared_norms(r)
                 if rf > f2 or rt > t2:
                     collision = Collision(float(d.time), r[:3].copy(), r[3:].copy(), name)
                     ended = "collision"
             if i % dec == 0 or collision is not None:
                 t_log[j] = d.time
-                q_log[j] = qpos[arm_q]
-                ft_log[j] = sens[sl][:6]
-                gap_log[j] = sens[gap_i]
-                res_log[j] = w @ sens[sl]
+                q_log[j] = d.qpos[arm_q] if arm_qpos is None else arm_qpos
+                ft_log[j] = ft
+                gap_log[j] = sensordata[gap_i]
+                if monitor and not noisy:
+                    res_log[j] = r
+                else:
+                    np.dot(w, sens, out=res_log[j])
                 j += 1
             if collision is not None:
                 # Stop: hold the arm where it is.
-                ctrl[arm_ctrl] = qpos[arm_q]
+                arm_ctrl[:] = d.qpos[arm_q]
                 break
         self._gap_target = float(gaps[min(i, n - 1)]) if n else self._gap_target
         samples = Samples(t_log[:j], q_log[:j], ft_log[:j], gap_log[:j], res_log[:j])
