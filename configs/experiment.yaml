@@ -26,6 +26,9 @@ planner:
   time_limit_s: 0.5
   resolution: 0.002
 
+perception:
+  track: true                # after a push, refine the standing estimate first (vision/pose.py)
+
 log:
   sample_period_s: 0.04      # joint, F/T, finger-gap and link-pose samples during motion
   images: false              # log the stereo pair of each pose estimate

@@ -475,6 +475,12 @@ class PlannerSection(Frozen):
     resolution: Annotated[float, Field(gt=0.0, le=0.1)] = 0.002
 
 
+class PerceptionSection(Frozen):
+    """How the robot uses its vision between trials (graspexp/trial.py)."""
+
+    track: bool = True  # after a push, refine the standing estimate before the full search
+
+
 class LogSection(Frozen):
     """What each trial logs besides its record: motion samples every `sample_period_s`."""
 
@@ -496,6 +502,7 @@ class ExperimentConfig(Frozen):
     best_achievable: BestAchievableSection = BestAchievableSection()
     density: DensitySection = DensitySection()
     planner: PlannerSection = PlannerSection()
+    perception: PerceptionSection = PerceptionSection()
     log: LogSection = LogSection()
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import cv2
 import mujoco
@@ -32,6 +33,9 @@ from graspexp.log import TrialLog
 from graspexp.planner import Planner, PlanResult
 from graspexp.robot import PrimitiveResult, Robot, robot_contacts
 from graspexp.se3 import Pose, quat_angle
+
+if TYPE_CHECKING:
+    from graspexp.vision.pose import PoseEstimate
 
 #: A grasp on an object lying still that moves it more than this before the fingers close was a
 #: collision (the supervisor saw the gripper knock the object).
@@ -109,7 +113,8 @@ class GraspTrials:
         self.start = self.fsm.initial
         self.relocate = True
         self.estimate: Pose | None = None
-        self._seen: tuple[np.ndarray, np.ndarray, Pose] | None = None  # the estimate's images
+        # The standing estimate (a good PoseEstimate) and the stereo pair it came from.
+        self._seen: tuple[np.ndarray, np.ndarray, PoseEstimate] | None = None
         self.no_ik_streak = 0
         self.idle_streak = 0
         self.handlers = {
@@ -164,6 +169,7 @@ class GraspTrials:
             self.relocate = True
         if self.relocate:
             self.no_ik_streak = self.idle_streak = 0
+        if self.relocate or "drop" in result.path:  # the object lands anywhere: no prior
             self._seen = None
         if result.restart == self.fsm.initial or self.relocate:
             self.estimate = None
@@ -262,18 +268,24 @@ class GraspTrials:
     def estimate_pose(self, ctx: TrialContext) -> str:
         """Park the arm out of view, take a stereo pair, estimate the object's pose. When the
         pair shows the scene of the standing estimate unchanged (an error that did not move
-        the object), that estimate stands (the robot's own change detection, images only)."""
+        the object), that estimate stands (the robot's own change detection, images only).
+        When it changed (a push), the standing estimate is the prior that perception tries
+        before its hypothesis search (see `PoseEstimator.estimate`). After a drop there is no
+        standing estimate."""
         self._do(ctx, self.robot.park)
         t = time.perf_counter()
         left, right = self.perception.camera.render(self.scene.data)
         seen = self._seen
         if seen is not None and _unchanged(seen[0], left) and _unchanged(seen[1], right):
-            est_pose, failure = seen[2], None
+            est = seen[2]
             ctx.events["perception"] = {"unchanged_scene": True}
-        else:
+        else:  # the standing estimate, if any, is tried first (a push moves little)
             view = self.perception.view(left, right)
-            est = self.perception.estimate_view(view, ctx.rng)
-            est_pose, failure = (est.pose, None) if est.ok else (None, est.reason)
+            prior = seen[2] if seen is not None and self.cfg.perception.track else None
+            est = self.perception.estimate_view(view, ctx.rng, prior)
+            if est.tracked:
+                ctx.events["perception"] = {"tracked": True}
+        est_pose, failure = (est.pose, None) if est.ok else (None, est.reason)
         ctx.timing["perception_s"] += time.perf_counter() - t
         now = float(self.scene.data.time) - ctx.t0
         if self.cfg.log.images:
@@ -283,7 +295,7 @@ class GraspTrials:
             ctx.events["perception"] = {"reason": failure}
             self.estimate, self._seen = None, None
             return "failed"
-        self.estimate, self._seen = est_pose, (left, right, est_pose)
+        self.estimate, self._seen = est_pose, (left, right, est)
         ctx.tlog.pose(now, "object_estimated", est_pose)
         ctx.tlog.pose(now, "object_true", self.scene.object_pose())
         return "ok"

@@ -179,11 +179,12 @@ def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_a
     runner.robot.move_joints(np.asarray(runner.platform.arm.home))
     again, ev = estimate()
     assert ev.get("unchanged_scene") and again == first
-    # The object moved by 2 mm: the pair differs, so the pose is estimated anew.
+    # The object moved by 2 mm: the pair differs, so the pose is estimated anew, by refining
+    # the standing estimate (tracked).
     moved = Pose(true.position + np.array([0.002, 0.0, 0.0]), true.quaternion)
     runner.scene.set_object_pose(moved)
     third, ev = estimate()
-    assert not ev.get("unchanged_scene")
+    assert not ev.get("unchanged_scene") and ev.get("tracked")
     assert np.linalg.norm(third.position - moved.position) < 0.005
     assert np.linalg.norm(third.position - first.position) > 0.0005  # a new estimate
 

@@ -2,6 +2,7 @@
 errors up to symmetries, the view-aware model, the perceive summary."""
 
 import importlib
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -179,3 +180,42 @@ def test_stacked_tree_finds_the_nearest_visible_descriptor(setup):
             assert mi[i] == idx[j] and dist[i] == pytest.approx(d[j], abs=1e-9)
         else:
             assert not np.isfinite(dist[i])
+
+
+def test_a_pushed_object_is_tracked_from_the_prior_and_a_wrong_prior_falls_back(setup):
+    """After a small push the refined prior is the estimate (`tracked`), as accurate as the
+    full search; a prior far from the object, or one that scored much better than anything
+    the new view can give, is not taken, and the full search still finds the pose."""
+    obj, scene, robot, perception = setup
+    stable = perception.estimator.vm.stable
+    truth0 = _rest(scene, robot, stable[0][0], 1.0, np.array([0.45, 0.05]))
+    e0 = perception.estimate(rng=np.random.default_rng(0))
+    assert e0.ok and not e0.tracked
+    # A push: 6 mm and 3 degrees about the vertical.
+    qz = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), np.radians(3.0))
+    pushed = se3.Pose(truth0.position + np.array([0.006, -0.002, 0.0]),
+                      se3.quat_mul(qz, truth0.quaternion))  # fmt: skip
+    scene.set_object_pose(pushed)
+    mujoco.mj_forward(scene.model, scene.data)
+    truth = scene.object_pose()
+    view, _t = perception.look()
+    full = perception.estimate_view(view, np.random.default_rng(0))
+    tracked = perception.estimate_view(view, np.random.default_rng(0), prior=e0)
+    assert full.ok and not full.tracked
+    assert tracked.ok and tracked.tracked
+    ep, er = pose_error(tracked.pose, truth, obj.symmetries)
+    fp, fr = pose_error(full.pose, truth, obj.symmetries)
+    assert ep < max(2 * fp, 0.002) and er < max(2 * fr, np.radians(1.5))
+    # A prior 5 cm away is beyond the refinement's reach: the search runs.
+    far = se3.Pose(e0.pose.position + np.array([0.05, 0.0, 0.0]), e0.pose.quaternion)
+    est = perception.estimate_view(view, np.random.default_rng(0), prior=replace(e0, pose=far))
+    assert est.ok and not est.tracked
+    assert pose_error(est.pose, truth, obj.symmetries)[0] < MAX_POSITION
+    # A prior that scored far better than this view can: not taken either.
+    est = perception.estimate_view(
+        view, np.random.default_rng(0), prior=replace(e0, score=2.0 * e0.score + 1.0)
+    )
+    assert est.ok and not est.tracked
+    # A failed estimate is no prior.
+    est = perception.estimate_view(view, np.random.default_rng(0), prior=replace(e0, ok=False))
+    assert not est.tracked

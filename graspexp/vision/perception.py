@@ -114,9 +114,13 @@ class Perception:
         )
         return View(left, right, desc, edges)
 
-    def estimate_view(self, view: View, rng: np.random.Generator | None = None) -> PoseEstimate:
+    def estimate_view(
+        self, view: View, rng: np.random.Generator | None = None, prior: PoseEstimate | None = None
+    ) -> PoseEstimate:
+        """The pose in a View; `prior`: an earlier estimate to try first (see
+        `PoseEstimator.estimate`)."""
         t0 = time.perf_counter()
-        est = self.estimator.estimate(view.descriptors, view.edges, rng)
+        est = self.estimator.estimate(view.descriptors, view.edges, rng, prior)
         return est.with_timing(pose=time.perf_counter() - t0)
 
     def estimate(

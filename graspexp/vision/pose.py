@@ -92,6 +92,12 @@ class PoseParams:
     min_coverage: float = 0.15
     min_edge_fraction: float = 0.8
     max_rms: float = 0.003
+    # Tracking (see `estimate`'s prior): the refined prior must score at least this fraction
+    # of the prior's own score, and lie within the refinement's reach of the prior: the first
+    # fine gate's distance (with margin) and a little more than the yaw search's turn.
+    track_min_score_ratio: float = 0.85
+    track_max_shift: float = 0.015
+    track_max_turn_deg: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -102,7 +108,8 @@ class PoseEstimate:
     descriptors near the object; coverage: fraction of the expected model descriptors found in
     the scene; edge_fraction: of the visible model descriptors on a 2-D edge in both images
     (1 without images); rms: inlier point-to-line RMS (m); reason: why it failed; timing:
-    seconds per stage where the caller measured them.
+    seconds per stage where the caller measured them; tracked: found from a prior (see
+    `PoseEstimator.estimate`).
     """
 
     ok: bool
@@ -115,6 +122,7 @@ class PoseEstimate:
     score: float
     reason: str = ""
     timing: dict = field(default_factory=dict)
+    tracked: bool = False  # refined from the caller's prior, without the hypothesis search
 
     def with_timing(self, **seconds: float) -> PoseEstimate:
         """A copy with `timing` updated (seconds per stage: render, extract, pose)."""
@@ -1080,40 +1088,69 @@ class PoseEstimator:
         scene: Descriptors,
         edges: StereoEdges | None = None,
         rng: np.random.Generator | None = None,
+        prior: PoseEstimate | None = None,
     ) -> PoseEstimate:
         """object_to_world from the scene descriptors (world frame) of one stereo view and,
-        when given, the 2-D edges of its rectified pair."""
+        when given, the 2-D edges of its rectified pair.
+
+        `prior`: a good earlier estimate of this object (the robot's own, from an earlier
+        view of the same scene) that may still hold up to a small push. Its pose is refined
+        first, by the same steps as every hypothesis. When the result passes every test of a
+        good fit, scores at least `track_min_score_ratio` of the prior's score (a push that
+        the refinement followed fits as well as before; one it did not follow fits worse),
+        and lies within `track_max_shift` and `track_max_turn_deg` of the prior, that is the
+        estimate (`tracked` True) and the hypothesis search is skipped. Otherwise the search
+        runs as without a prior."""
         p = self.params
         prepared = self._prepare(scene, edges, rng or np.random.default_rng(0))
         if prepared is None:
             return PoseEstimate(False, None, 0, 0.0, 0.0, 0.0, np.inf, 0.0, "object not visible")
         near, images = prepared
         near_tree = cKDTree(near.positions)
+        if prior is not None and prior.ok and p.batched:
+            r0 = se3.quat_to_matrix(np.asarray(prior.pose.quaternion, dtype=float))[None]
+            t0 = np.asarray(prior.pose.position, dtype=float)[None]
+            est = self._best_of(*self._refine_batch(r0, t0, near, images), near, near_tree, images)
+            moved = est.pose is not None and (
+                np.linalg.norm(est.pose.position - prior.pose.position) > p.track_max_shift
+                or se3.quat_angle(est.pose.quaternion, prior.pose.quaternion)
+                > np.radians(p.track_max_turn_deg)
+            )
+            if est.ok and not moved and est.score >= p.track_min_score_ratio * prior.score:
+                return replace(est, tracked=True)
         kept = self._coarse(near, images)
         if p.batched:
             rots, trs = self._refine_batch(
                 np.stack([r for r, _ in kept]), np.stack([t for _, t in kept]), near, images
             )
-            ninls, fss, fms, fes, scores = self._final_scores(rots, trs, near, near_tree, images)
-            k = int(np.argmax(scores))
-            score, rot, tr, fs, fm, fe = scores[k], rots[k], trs[k], fss[k], fms[k], fes[k]
-            ninl = int(ninls[k])
-        else:
-            best = None
-            for rot, tr in kept:
-                rot, tr = self._refine(rot, tr, near, images)
-                inl, fs, fm = self._score3d(rot, tr, near, near_tree)
-                fe = fx = 1.0
-                if images is not None:
-                    idx, _t = self._visible(self._view(rot, tr))
-                    mw = self.model.positions[idx] @ rot.T + tr
-                    dist = images.distances(mw)
-                    fe = float(np.mean(np.all(dist <= p.edge_tolerance_px, axis=1)))
-                    fx = images.explained(mw, p.edge_tolerance_px)
-                score = fs * fm * fe * fx
-                if best is None or score > best[0]:
-                    best = (score, rot, tr, int(inl.sum()), fs, fm, fe)
-            score, rot, tr, ninl, fs, fm, fe = best
+            return self._best_of(rots, trs, near, near_tree, images)
+        best = None
+        for rot, tr in kept:
+            rot, tr = self._refine(rot, tr, near, images)
+            inl, fs, fm = self._score3d(rot, tr, near, near_tree)
+            fe = fx = 1.0
+            if images is not None:
+                idx, _t = self._visible(self._view(rot, tr))
+                mw = self.model.positions[idx] @ rot.T + tr
+                dist = images.distances(mw)
+                fe = float(np.mean(np.all(dist <= p.edge_tolerance_px, axis=1)))
+                fx = images.explained(mw, p.edge_tolerance_px)
+            score = fs * fm * fe * fx
+            if best is None or score > best[0]:
+                best = (score, rot, tr, int(inl.sum()), fs, fm, fe)
+        score, rot, tr, ninl, fs, fm, fe = best
+        return self._judge(rot, tr, near, ninl, fs, fm, fe, score)
+
+    def _best_of(self, rots, trs, near: Descriptors, near_tree: cKDTree, images) -> PoseEstimate:
+        """The best scoring of refined poses (rots (H, 3, 3), trs (H, 3)), judged."""
+        ninls, fss, fms, fes, scores = self._final_scores(rots, trs, near, near_tree, images)
+        k = int(np.argmax(scores))
+        return self._judge(rots[k], trs[k], near, int(ninls[k]), fss[k], fms[k], fes[k],
+                           scores[k])  # fmt: skip
+
+    def _judge(self, rot, tr, near: Descriptors, ninl: int, fs, fm, fe, score) -> PoseEstimate:
+        """The PoseEstimate of a refined pose and its scores: the failure tests, the rms."""
+        p = self.params
         ok, mi, _d = self._match(rot, tr, near, p.inlier_distance)
         m = self.model.positions[mi[ok]] @ rot.T + tr
         u = self.model.tangents[mi[ok]] @ rot.T
