@@ -54,6 +54,7 @@ from __future__ import annotations
 import base64
 import json
 import math
+import operator
 import os
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -327,6 +328,15 @@ def to_json_value(value: Any) -> Any:
 
     Non-finite floats become null (JSON has no NaN).
     """
+    tp = type(value)  # the exact built-in types first (the common case), as the general path
+    if tp is float:  # below would convert them
+        return value if math.isfinite(value) else None
+    if tp is str or tp is int or value is None:
+        return value
+    if tp is dict:
+        return {str(k): to_json_value(v) for k, v in value.items()}
+    if tp is list:
+        return [to_json_value(v) for v in value]
     if isinstance(value, Pose):
         return value.to_dict()
     if isinstance(value, Mapping):
@@ -362,12 +372,13 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"cannot log a value of type {type(value).__name__}")
 
 
+_ORJSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
 def _dumps(value: Any) -> bytes:
     """Compact JSON, as json.dumps(to_json_value(value)) but several times faster (orjson
     encodes numpy arrays itself; non-finite floats become null either way)."""
-    return orjson.dumps(
-        value, default=_json_default, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
-    )
+    return orjson.dumps(value, default=_json_default, option=_ORJSON_OPTIONS)
 
 
 def foxglove_time(ns: int) -> dict:
@@ -399,21 +410,22 @@ def pose_from_foxglove(d: Mapping) -> Pose:
 def _pose_field(name: str, value: Any) -> dict | None:
     if value is None:
         return None
-    if isinstance(value, Pose):
-        value = value.to_dict()
-    if not isinstance(value, Mapping) or set(value) != {"position", "quaternion"}:
+    if isinstance(value, Pose):  # as Pose.to_dict() reads it
+        p = np.asarray(value.position, dtype=float).reshape(3)
+        q = np.asarray(value.quaternion, dtype=float).reshape(4)
+    elif isinstance(value, Mapping) and set(value) == {"position", "quaternion"}:
+        p = np.asarray(value["position"], dtype=float)
+        q = np.asarray(value["quaternion"], dtype=float)
+    else:
         raise ValueError(f"trial record {name}: expected a Pose or {{position, quaternion}}")
-    p = np.asarray(value["position"], dtype=float)
-    q = np.asarray(value["quaternion"], dtype=float)
-    if (
-        p.shape != (3,)
-        or q.shape != (4,)
-        or not (np.all(np.isfinite(p)) and np.all(np.isfinite(q)))
-    ):
+    if p.shape != (3,) or q.shape != (4,):
         raise ValueError(f"trial record {name}: position (3,) and quaternion (4,) must be finite")
-    if abs(np.linalg.norm(q) - 1.0) > 1e-6:
+    position, quaternion = p.tolist(), q.tolist()
+    if not all(map(math.isfinite, position + quaternion)):
+        raise ValueError(f"trial record {name}: position (3,) and quaternion (4,) must be finite")
+    if abs(math.sqrt(q.dot(q)) - 1.0) > 1e-6:  # np.linalg.norm's arithmetic for a vector
         raise ValueError(f"trial record {name}: quaternion (w, x, y, z) is not unit")
-    return {"position": p.tolist(), "quaternion": q.tolist()}
+    return {"position": position, "quaternion": quaternion}
 
 
 def normalize_trial_record(record: Mapping[str, Any]) -> dict:
@@ -422,7 +434,8 @@ def normalize_trial_record(record: Mapping[str, Any]) -> dict:
     missing = [k for k in TRIAL_SCHEMA["required"] if k not in record]
     if missing:
         raise ValueError(f"trial record misses {', '.join(missing)}")
-    out = to_json_value(dict(record))
+    # the poses are converted (and checked) by _pose_field below, in their places in the record
+    out = {str(k): None if k in POSE_FIELDS else to_json_value(v) for k, v in record.items()}
     trial = record["trial"]
     if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or trial < 0:
         raise ValueError(f"trial record: trial must be an index >= 0, got {trial!r}")
@@ -468,12 +481,16 @@ class TrialLog:
 
     def add(self, topic: str, t: float, payload: Mapping[str, Any]) -> None:
         """Buffer one message on a graspexp topic (see the module docstring)."""
-        if schema_for_topic(topic) is None:
+        if topic not in TOPIC_SCHEMAS and schema_for_topic(topic) is None:
             raise ValueError(f"unknown log topic {topic!r}")
+        self._add(topic, t, dict(payload))
+
+    def _add(self, topic: str, t: float, payload: dict) -> None:
+        """`add` of a known topic's payload that the caller made for it (kept, not copied)."""
         t = float(t)
         if not (math.isfinite(t) and t >= 0.0):
             raise ValueError(f"log time t={t} must be a finite number of seconds >= 0")
-        self.messages.append((topic, t, time.time_ns(), dict(payload)))
+        self.messages.append((topic, t, time.time_ns(), payload))
 
     @property
     def duration(self) -> float:
@@ -483,7 +500,7 @@ class TrialLog:
     def state(self, t: float, state: str, event: str, next_state: str) -> None:
         """An FSM transition."""
         payload = {"trial": self.trial, "state": state, "event": event, "next_state": next_state}
-        self.add(STATE_TOPIC, t, {**payload, "t": float(t)})
+        self._add(STATE_TOPIC, t, {**payload, "t": float(t)})
 
     def on_transition(self, state: str, event: str, next_state: str, t: float) -> None:
         """Callback for `StateMachine.run(on_transition=...)`; pass the trial's simulated clock
@@ -503,7 +520,7 @@ class TrialLog:
             payload["names"] = list(names)
         if velocities is not None:
             payload["velocities"] = np.asarray(velocities)
-        self.add(JOINTS_TOPIC, t, payload)
+        self._add(JOINTS_TOPIC, t, payload)
 
     def ft(
         self,
@@ -529,15 +546,15 @@ class TrialLog:
             payload["residual_torque"] = np.asarray(residual_torque, dtype=float).reshape(3)
         if collision is not None:
             payload["collision"] = bool(collision)
-        self.add(FT_TOPIC, t, payload)
+        self._add(FT_TOPIC, t, payload)
 
     def gripper(self, t: float, gap: float, command: float | None = None) -> None:
         """The gap between the finger pads (m), optionally the commanded gap (m)."""
-        self.add(GRIPPER_TOPIC, t, {"trial": self.trial, "gap": float(gap), "command": command})
+        self._add(GRIPPER_TOPIC, t, {"trial": self.trial, "gap": float(gap), "command": command})
 
     def plan(self, t: float, status: str, **fields: Any) -> None:
         """The planner's result: `status` plus free fields (path (n, 6) rad, planning_s, ...)."""
-        self.add(PLAN_TOPIC, t, {"trial": self.trial, "status": status, **fields})
+        self._add(PLAN_TOPIC, t, {"trial": self.trial, "status": status, **fields})
 
     def frames(self, t: float, poses: Mapping[str, Pose], parent: str = "world") -> None:
         """Frame transforms child_to_parent for each `child: pose` (robot links, `object`,
@@ -553,7 +570,7 @@ class TrialLog:
                     "rotation": fp["orientation"],
                 }
             )
-        self.add(TF_TOPIC, t, {"transforms": transforms})
+        self._add(TF_TOPIC, t, {"transforms": transforms})
 
     def frame_arrays(
         self,
@@ -569,7 +586,7 @@ class TrialLog:
         quat = np.asarray(quaternions, dtype=float).reshape(-1, 4).tolist()
         if not (len(pos) == len(quat) == len(children)):
             raise ValueError("frame_arrays: children, positions and quaternions differ in length")
-        self.add(
+        self._add(
             TF_TOPIC,
             t,
             {
@@ -585,12 +602,102 @@ class TrialLog:
             },
         )
 
+    def samples(
+        self,
+        t: np.ndarray,
+        q: np.ndarray,
+        ft: np.ndarray,
+        residual: np.ndarray,
+        gap: np.ndarray,
+        children: Sequence[str],
+        positions: np.ndarray,
+        quaternions: np.ndarray,
+        parent: str = "world",
+    ) -> None:
+        """A motion's k samples in one call: for each sample i, in this order, the messages of
+
+            joints(t[i], q[i])
+            ft(t[i], ft[i, :3], ft[i, 3:], residual_force=residual[i, :3],
+               residual_torque=residual[i, 3:])
+            gripper(t[i], gap[i])
+            frame_arrays(t[i], children, positions[i], quaternions[i], parent)
+
+        with the same payloads (as decoded JSON) and one wall time for all, several times
+        faster. t (k,) s since the trial's start; q (k, n_joints) rad; ft (k, 6): force (N) then
+        torque (N m) in the sensor frame; residual (k, 6) likewise; gap (k,) m; children: the
+        n frame names; positions (k, n, 3) m and quaternions (k, n, 4) (w, x, y, z) of each
+        child_to_parent. ValueError for a bad shape or time (nothing is added then).
+        """
+        t = np.asarray(t, dtype=float)
+        q, gap = np.asarray(q), np.asarray(gap, dtype=float)
+        ft, residual = np.asarray(ft, dtype=float), np.asarray(residual, dtype=float)
+        pos = np.asarray(positions, dtype=float)
+        quat = np.asarray(quaternions, dtype=float)
+        k, n = len(t), len(children)
+        if not (
+            t.shape == (k,)
+            and q.ndim == 2
+            and len(q) == k
+            and ft.shape == residual.shape == (k, 6)
+            and gap.shape == (k,)
+            and pos.shape == (k, n, 3)
+            and quat.shape == (k, n, 4)
+        ):
+            raise ValueError(
+                f"samples: expected t (k,), q (k, n_joints), ft and residual (k, 6), gap (k,), "
+                f"positions (k, {n}, 3), quaternions (k, {n}, 4); got t {t.shape}, q {q.shape}, "
+                f"ft {ft.shape}, residual {residual.shape}, gap {gap.shape}, positions "
+                f"{pos.shape}, quaternions {quat.shape}"
+            )
+        times = t.tolist()
+        bad = [x for x in times if not (math.isfinite(x) and x >= 0.0)]
+        if bad:
+            raise ValueError(f"log time t={bad[0]} must be a finite number of seconds >= 0")
+        # joints() logs q as given: rows of float64 as floats, other dtypes as arrays
+        joints = q.tolist() if q.dtype == np.float64 else list(q)
+        force, torque = ft[:, :3].tolist(), ft[:, 3:].tolist()
+        res_force, res_torque = residual[:, :3].tolist(), residual[:, 3:].tolist()
+        gaps, pos_l = gap.tolist(), pos.tolist()
+        # (w, x, y, z) -> foxglove's x, y, z, w
+        rot = np.ascontiguousarray(quat[..., [1, 2, 3, 0]]).tolist()
+        wall = time.time_ns()
+        trial = self.trial
+        append = self.messages.append
+        for i, ti in enumerate(times):
+            append((JOINTS_TOPIC, ti, wall, {"trial": trial, "positions": joints[i]}))
+            append(
+                (
+                    FT_TOPIC,
+                    ti,
+                    wall,
+                    {
+                        "trial": trial,
+                        "frame_id": "ft_site",
+                        "force": force[i],
+                        "torque": torque[i],
+                        "residual_force": res_force[i],
+                        "residual_torque": res_torque[i],
+                    },
+                )
+            )
+            append((GRIPPER_TOPIC, ti, wall, {"trial": trial, "gap": gaps[i], "command": None}))
+            transforms = [
+                {
+                    "parent_frame_id": parent,
+                    "child_frame_id": child,
+                    "translation": {"x": p[0], "y": p[1], "z": p[2]},
+                    "rotation": {"x": r[0], "y": r[1], "z": r[2], "w": r[3]},
+                }
+                for child, p, r in zip(children, pos_l[i], rot[i], strict=True)
+            ]
+            append((TF_TOPIC, ti, wall, {"transforms": transforms}))
+
     def pose(self, t: float, name: str, pose: Pose, frame_id: str = "world") -> None:
         """A named pose (e.g. object_true, object_estimated, grasp) as foxglove.PoseInFrame on
         /graspexp/pose/NAME."""
         if not name or "/" in name:
             raise ValueError(f"pose name {name!r} must be a non-empty word")
-        self.add(POSE_TOPIC_PREFIX + name, t, {"frame_id": frame_id, "pose": foxglove_pose(pose)})
+        self._add(POSE_TOPIC_PREFIX + name, t, {"frame_id": frame_id, "pose": foxglove_pose(pose)})
 
     def image(self, t: float, camera: str, image: np.ndarray | bytes, fmt: str = "png") -> None:
         """A camera image as foxglove.CompressedImage on /camera/CAMERA/image.
@@ -617,13 +724,13 @@ class TrialLog:
             if not ok:
                 raise ValueError("PNG encoding failed")
             data, fmt = buf.tobytes(), "png"
-        self.add(
+        self._add(
             IMAGE_TOPIC_FMT.format(camera), t, {"frame_id": camera, "data": data, "format": fmt}
         )
 
     def text(self, t: float, message: str, level: int = 2, name: str = "graspexp") -> None:
         """A free text line (foxglove.Log; level 1 debug, 2 info, 3 warning, 4 error)."""
-        self.add(TEXT_TOPIC, t, {"level": int(level), "message": str(message), "name": name})
+        self._add(TEXT_TOPIC, t, {"level": int(level), "message": str(message), "name": name})
 
 
 # ------------------------------------------------------------------------------ reading
@@ -871,6 +978,7 @@ class RunLog:
         self._chunk_size = chunk_size
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
+        self._topics: dict[str, tuple[int, int]] = {}  # topic -> (channel id, _PLAIN...)
         self._trials: dict[int, dict] = {}
         self._clock_ns = 0
         self._closed = False
@@ -1032,31 +1140,39 @@ class RunLog:
         rec["sim_s"] = sim_s
         rec["t_start_s"] = self._clock_ns / 1e9
         start = self._clock_ns
-        for topic, t, wall_ns, payload in sorted(trial_log.messages, key=lambda m: m[1]):
-            self._message(topic, start + round(t * 1e9), wall_ns, payload)
+        add = self._writer.add_message
+        topics = self._topics
+        for topic, t, wall_ns, payload in sorted(trial_log.messages, key=_MESSAGE_TIME):
+            log_time = start + round(t * 1e9)
+            cid, kind = topics.get(topic) or self._topic(topic)
+            if kind:
+                payload = _stamped(payload, log_time, kind)
+            add(cid, log_time, orjson.dumps(payload, _json_default, _ORJSON_OPTIONS), wall_ns)
         end = start + round(sim_s * 1e9)
-        self._message(TRIAL_TOPIC, end, time.time_ns(), rec)
+        add(self._topic(TRIAL_TOPIC)[0], end, _dumps(rec), time.time_ns())
         self._clock_ns = end + TRIAL_GAP_NS
         self._trials[idx] = rec
         self._sync()
         return rec
 
-    def _message(self, topic: str, log_time: int, wall_ns: int, payload: dict) -> None:
-        schema = schema_for_topic(topic)
-        if schema is None:
-            raise ValueError(f"unknown log topic {topic!r}")
-        if schema.startswith("foxglove."):
-            payload = dict(payload)
-            stamp = foxglove_time(log_time)
+    def _topic(self, topic: str) -> tuple[int, int]:
+        """(channel id, how its payloads are stamped: _PLAIN, _STAMPED, _TRANSFORMS) of a
+        graspexp topic, its channel registered on first use; ValueError for an unknown one."""
+        info = self._topics.get(topic)
+        if info is None:
+            schema = schema_for_topic(topic)
+            if schema is None:
+                raise ValueError(f"unknown log topic {topic!r}")
             if schema == "foxglove.FrameTransforms":
-                payload["transforms"] = [{"timestamp": stamp, **tr} for tr in payload["transforms"]]
+                kind = _TRANSFORMS
             else:
-                payload["timestamp"] = stamp
-        self._raw_message(topic, schema, None, log_time, wall_ns, _dumps(payload))
+                kind = _STAMPED if schema.startswith("foxglove.") else _PLAIN
+            info = self._topics[topic] = (self._channel_id(topic, schema, None), kind)
+        return info
 
-    def _raw_message(
-        self, topic: str, schema: str, stored: Any, log_time: int, wall_ns: int, data: bytes
-    ) -> None:
+    def _channel_id(self, topic: str, schema: str, stored: Any) -> int:
+        """The channel of `topic`, registered on first use with the schema `stored` (a schema
+        record read back) or else graspexp's schema named `schema` (none if unknown)."""
         cid = self._channels.get(topic)
         if cid is None:
             sid = self._schemas.get(schema)
@@ -1072,6 +1188,12 @@ class RunLog:
                 self._schemas[schema] = sid
             cid = self._writer.register_channel(topic, "json", sid)
             self._channels[topic] = cid
+        return cid
+
+    def _raw_message(
+        self, topic: str, schema: str, stored: Any, log_time: int, wall_ns: int, data: bytes
+    ) -> None:
+        cid = self._channel_id(topic, schema, stored)
         self._writer.add_message(cid, log_time=log_time, data=data, publish_time=wall_ns)
 
     def _sync(self, force_fsync: bool = False) -> None:
@@ -1082,6 +1204,23 @@ class RunLog:
         if force_fsync or (every is not None and now - self._fsynced >= every):
             os.fsync(self._file.fileno())
             self._fsynced = now
+
+
+_PLAIN, _STAMPED, _TRANSFORMS = 0, 1, 2
+"""How a topic's payloads are stamped when written: not (graspexp's schemas), with a foxglove
+`timestamp` (log time), or with one in each of foxglove.FrameTransforms' `transforms`."""
+_MESSAGE_TIME = operator.itemgetter(1)  # a TrialLog message's t (the sort is stable)
+
+
+def _stamped(payload: dict, log_time: int, kind: int) -> dict:
+    """A foxglove payload with its timestamp(s) of log_time (ns), in a new dict (the
+    TrialLog's own stays as it is)."""
+    sec, nsec = divmod(log_time, 1_000_000_000)
+    stamp = {"sec": sec, "nsec": nsec}
+    if kind == _TRANSFORMS:
+        transforms = [{"timestamp": stamp, **tr} for tr in payload["transforms"]]
+        return {**payload, "transforms": transforms}
+    return {**payload, "timestamp": stamp}
 
 
 def _encode_header(header: Mapping[str, Any]) -> dict[str, str]:

@@ -25,11 +25,13 @@ from graspexp.log import (
     TRIAL_TOPIC,
     RunLog,
     TrialLog,
+    normalize_trial_record,
     pose_from_foxglove,
     read_header,
     read_messages,
     read_trials,
     scan,
+    to_json_value,
 )
 from graspexp.se3 import Pose, quat_angle, random_quaternions
 
@@ -170,6 +172,90 @@ def test_frame_arrays_writes_what_frames_writes():
     assert a.messages[0][3] == b.messages[0][3]
     with pytest.raises(ValueError, match="differ in length"):
         b.frame_arrays(0.5, names[:2], pos, quat)
+
+
+def _motion(rng: np.random.Generator, k: int, n: int):
+    t = np.sort(rng.uniform(0.0, 3.0, size=k))
+    q, ft, res = rng.normal(size=(k, 6)), rng.normal(size=(k, 6)), rng.normal(size=(k, 6))
+    gap = rng.uniform(0.0, 0.085, size=k)
+    pos = rng.normal(size=(k, n, 3))
+    quat = random_quaternions(k * n, rng).reshape(k, n, 4)
+    return t, q, ft, res, gap, pos, quat
+
+
+def test_samples_gives_the_messages_of_the_per_sample_calls(tmp_path):
+    rng = np.random.default_rng(5)
+    names = ["link1", "link2", "gripper", "finger_left"]
+    t, q, ft, res, gap, pos, quat = _motion(rng, 7, len(names))
+    a, b = TrialLog(3), TrialLog(3)
+    for i in range(len(t)):
+        a.joints(t[i], q[i])
+        a.ft(t[i], ft[i, :3], ft[i, 3:], residual_force=res[i, :3], residual_torque=res[i, 3:])
+        a.gripper(t[i], float(gap[i]))
+        a.frame_arrays(t[i], names, pos[i], quat[i])
+    b.samples(t, q, ft, res, gap, names, pos, quat)
+    assert len(a.messages) == len(b.messages) == 4 * len(t)
+    for x, y in zip(a.messages, b.messages, strict=True):
+        assert (x[0], x[1]) == (y[0], y[1])
+        assert json.loads(json.dumps(to_json_value(x[3]))) == json.loads(json.dumps(y[3]))
+    # written, both read back the same (the wall clock aside)
+    paths = []
+    for name, tl in (("a", a), ("b", b)):
+        with RunLog(tmp_path / f"{name}.mcap", HEADER, fsync_every_s=None) as log:
+            log.write_trial(tl, make_trial(3, np.random.default_rng(0))[1] | {"wall_s": 0.1})
+        paths.append(tmp_path / f"{name}.mcap")
+    ma, mb = (list(read_messages(p)) for p in paths)
+    assert [(m.topic, m.log_time, m.data) for m in ma] == [
+        (m.topic, m.log_time, m.data) for m in mb
+    ]
+
+
+def test_samples_refuses_bad_shapes_and_times():
+    rng = np.random.default_rng(6)
+    names = ["link1", "link2"]
+    good = _motion(rng, 4, len(names))
+    tl = TrialLog(0)
+    cuts = [(1, good[1][:3]), (2, good[2][:, :5]), (4, good[4][:, None]), (5, good[5][:, :1])]
+    for i, bad in cuts:
+        args = list(good)
+        args[i] = bad
+        with pytest.raises(ValueError, match="samples: expected"):
+            tl.samples(*args[:5], names, *args[5:])
+    with pytest.raises(ValueError, match="samples: expected"):
+        tl.samples(*good[:5], names[:1], *good[5:])
+    for t_bad in (-0.1, np.nan):
+        t = good[0].copy()
+        t[2] = t_bad
+        with pytest.raises(ValueError, match="must be a finite number"):
+            tl.samples(t, *good[1:5], names, *good[5:])
+    assert tl.messages == []
+    tl.samples(*(a[:0] for a in good[:5]), names, *(a[:0] for a in good[5:]))
+    assert tl.messages == []
+
+
+def test_record_normalization_keeps_field_order_and_converts_poses():
+    rng = np.random.default_rng(7)
+    _, rec = make_trial(2, rng)
+    rec = {"note": np.float32(0.5), **rec, "counts": {1: np.int64(3)}, "nan": float("nan")}
+    out = normalize_trial_record(rec)
+    assert list(out) == [str(k) for k in rec]
+    assert out["note"] == 0.5 and out["counts"] == {"1": 3} and out["nan"] is None
+    for name in ("grasp_in_object", "grasp_in_world", "object_to_world_true"):
+        assert out[name] == rec[name].to_dict()
+    assert out["object_to_world_estimated"] == rec["object_to_world_estimated"].to_dict()
+    wrapped = Pose(rec["grasp_in_object"].position[None], rec["grasp_in_object"].quaternion)
+    assert normalize_trial_record({**rec, "grasp_in_object": wrapped})["grasp_in_object"] == (
+        rec["grasp_in_object"].to_dict()
+    )  # a Pose is read as Pose.to_dict() reads it
+    for bad, msg in [
+        ({"position": [0, 0, np.inf], "quaternion": [1, 0, 0, 0]}, "must be finite"),
+        ({"position": [0, 0, 0], "quaternion": [1, 0, 0]}, "must be finite"),
+        ({"position": [0, 0, 0], "quaternion": [1, 0, 0, 0.01]}, "not unit"),
+        ({"position": [0, 0, 0]}, "expected a Pose"),
+        ("pose", "expected a Pose"),
+    ]:
+        with pytest.raises(ValueError, match=msg):
+            normalize_trial_record({**rec, "grasp_in_world": bad})
 
 
 def test_fsync_interval_is_checked(tmp_path):
