@@ -227,18 +227,19 @@ class GraspTrials:
         s = res.samples
         period = self.cfg.log.sample_period_s
         last = -np.inf
-        for i in range(len(s)):
-            t = float(s.t[i]) - ctx.t0
-            if t - last < period - 1e-9:
-                continue
-            last = t
-            ctx.tlog.joints(t, s.q[i])
-            ctx.tlog.ft(
-                t, s.ft[i, :3], s.ft[i, 3:],
-                residual_force=s.residual[i, :3], residual_torque=s.residual[i, 3:],
-            )  # fmt: skip
-            ctx.tlog.gripper(t, float(s.gap[i]))
-            ctx.tlog.frame_arrays(t, self._link_names, *self._link_poses(s.q[i], float(s.gap[i])))
+        keep = []
+        for i, ti in enumerate(s.t.tolist()):  # at most one sample per period
+            t = ti - ctx.t0
+            if t - last >= period - 1e-9:
+                keep.append(i)
+                last = t
+        if keep:
+            n = len(self._link_bodies)
+            pos, quat = np.empty((len(keep), n, 3)), np.empty((len(keep), n, 4))
+            for j, i in enumerate(keep):
+                pos[j], quat[j] = self._link_poses(s.q[i], float(s.gap[i]))
+            ctx.tlog.samples(s.t[keep] - ctx.t0, s.q[keep], s.ft[keep], s.residual[keep],
+                             s.gap[keep], self._link_names, pos, quat)  # fmt: skip
         now = float(self.scene.data.time) - ctx.t0
         ctx.tlog.frames(now, {"object": self.scene.object_pose()})
         if res.collision is not None:
