@@ -296,6 +296,7 @@ class GraspDensity:
         self._peak_lower: float | None = None
         self._marginal_sum: _GaussianSum | None = None
         self._marginal_cutoff: float | None = None
+        self._cumulative = np.cumsum(w)  # sampling's inverse CDF
 
     # -- properties ---------------------------------------------------------------------------
 
@@ -518,7 +519,7 @@ class GraspDensity:
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         n = int(n)
-        cum = np.cumsum(self._weights)
+        cum = self._cumulative
         idx = np.searchsorted(cum, rng.random(n) * cum[-1], side="right")
         np.minimum(idx, len(self) - 1, out=idx)
         pos = self._positions[idx] + self._s * rng.standard_normal((n, 3))
