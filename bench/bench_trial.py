@@ -1,5 +1,8 @@
-"""Trial cost against its physics: a short real run (vision, planner, robot, log), with the time
-of the bare mj_step calls it makes measured in the same run.
+"""Trial cost against its physics: two short real runs (vision, planner, robot, log), each with
+the time of the bare mj_step calls it makes measured in the same run. The first is a learn run
+on the pan's initial density (most trials end at the planner: the mix of the paper's initial
+rows); the second best-achievable trials on the same density (most grasps are executed, and
+many objects are lifted and dropped, so that perception follows drops).
 
 The goal (issue 5): a trial costs within twice its physics stepping time, measured as the trials'
 own wall time (their records' wall_s) plus the writing of their log, against the bare mj_step
@@ -21,6 +24,7 @@ from graspexp.config import load_experiment
 OBJECT = "pan"
 TRIALS = 400  # a fixed workload: the run stops at this many trials (its success quota is
 SUCCESSES = 200  # out of reach), so that runs compare trial for trial
+BEST_TRIALS = 100  # best-achievable trials: most grasps are executed, many lift and drop
 
 
 class StepTimer:
@@ -46,28 +50,14 @@ class StepTimer:
         mujoco.mj_step = self._step
 
 
-def main() -> None:
-    cfg, platform, fsm = load_experiment()
-    config = {
-        "experiment": cfg.model_dump(mode="json"),
-        "platform": platform.model_dump(mode="json"),
-        "fsm": str(fsm),
-    }
-    with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        density = experiment.density_path(root, "initial")
-        experiment.ensure_initial_density(OBJECT, density, config)
-        spec = experiment.RunSpec(
-            object=OBJECT, mode="initial", run_dir=root / "initial", density_path=density,
-            seed=0, workers=1, max_trials=TRIALS, successes=SUCCESSES, config=config,
-        )  # fmt: skip
-        with StepTimer() as steps:
-            t0 = time.perf_counter()
-            summary = experiment.run(spec, progress=False)
-            wall = time.perf_counter() - t0
+def _measure(spec: experiment.RunSpec, label: str) -> None:
+    with StepTimer() as steps:
+        t0 = time.perf_counter()
+        summary = experiment.run(spec, progress=False)
+        wall = time.perf_counter() - t0
     timing = summary["timing"]
     moved = summary["s"] + summary["e_r"]
-    print(f"   {OBJECT}, initial density, {summary['trials']} trials "
+    print(f"   {label}: {summary['trials']} trials "
           f"(s {summary['s']}, e_r {summary['e_r']}, e_p {summary['e_p']}, "
           f"ignored {summary['ignored']}), {moved} with arm motion")  # fmt: skip
     print(f"   simulated time      {summary['sim_s']:8.1f} s")
@@ -81,3 +71,26 @@ def main() -> None:
         share = timing.get(key, 0.0) / wall
         print(f"   {key[:-2]:<19} {timing.get(key, 0.0):8.2f} s   ({100 * share:4.1f}% of wall)")
     print(f"   real time factor    {summary['sim_s'] / wall:8.1f} x")
+
+
+def main() -> None:
+    cfg, platform, fsm = load_experiment()
+    config = {
+        "experiment": cfg.model_dump(mode="json"),
+        "platform": platform.model_dump(mode="json"),
+        "fsm": str(fsm),
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        density = experiment.density_path(root, "initial")
+        experiment.ensure_initial_density(OBJECT, density, config)
+        learn = experiment.RunSpec(
+            object=OBJECT, mode="initial", run_dir=root / "initial", density_path=density,
+            seed=0, workers=1, max_trials=TRIALS, successes=SUCCESSES, config=config,
+        )  # fmt: skip
+        _measure(learn, f"{OBJECT}, initial density (learn)")
+        best = experiment.RunSpec(
+            object=OBJECT, mode="best_achievable", run_dir=root / "best", density_path=density,
+            seed=0, workers=1, max_trials=BEST_TRIALS, trials=BEST_TRIALS, config=config,
+        )  # fmt: skip
+        _measure(best, f"{OBJECT}, best achievable grasps of the initial density")
