@@ -159,9 +159,10 @@ def _bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray, scale: float | None
         fx = fx[:, None]
         fy = fy[:, None]
     flat = img.reshape(h * w, *img.shape[2:])
-    a, b, c, d = (np.take(flat, j, axis=0) for j in (i, i + 1, i + w, i + w + 1))
+    v = np.take(flat, np.concatenate((i, i + 1, i + w, i + w + 1)), axis=0)
     if scale is not None:
-        a, b, c, d = (v.astype(np.float32) * scale for v in (a, b, c, d))
+        v = v.astype(np.float32) * scale
+    a, b, c, d = v.reshape(4, len(i), *img.shape[2:])
     return _blend(a, b, c, d, fx, fy)
 
 
@@ -181,7 +182,8 @@ class _Gradient(NamedTuple):
         gx = np.take(self.gx.reshape(h * w, 3), i, axis=0).astype(np.int32)
         gy = np.take(self.gy.reshape(h * w, 3), i, axis=0).astype(np.int32)
         sq = gx * gx + gy * gy
-        k = np.argmax(sq, axis=1)  # the first of equal maxima
+        s0, s1, s2 = sq.T
+        k = np.where((s0 >= s1) & (s0 >= s2), 0, np.where(s1 >= s2, 1, 2))  # first of equal maxima
         rows = np.arange(len(k))
         return gx[rows, k], gy[rows, k], sq[rows, k]
 
@@ -203,9 +205,8 @@ class _Gradient(NamedTuple):
         the border (as `_bilinear` samples an image of it); (n,) float64."""
         h, w = self.gx.shape[:2]
         i, fx, fy = _corners(x, y, h, w)
-        a, b, c, d = (
-            np.sqrt(self._top(j).astype(np.float32)) for j in (i, i + 1, i + w, i + w + 1)
-        )
+        corners = np.concatenate((i, i + 1, i + w, i + w + 1))
+        a, b, c, d = np.sqrt(self._top(corners).astype(np.float32)).reshape(4, len(i))
         return _blend(a, b, c, d, fx, fy)
 
 
@@ -216,27 +217,33 @@ def _colour_gradient(image: np.ndarray) -> _Gradient:
     return _Gradient(gx, gy)
 
 
-def _canny(image: np.ndarray, params: EdgeParams):
+def _canny(image: np.ndarray, params: EdgeParams, gradient: bool = True):
     """Chain-filtered Canny mask (h, w) uint8 of the colour gradient (OpenCV's Canny of a
     colour image takes, per pixel, the channel with the largest gradient), and the gradient of
-    the slightly blurred image (`_Gradient`) used for normals and sub-pixel positions, and
-    the mask's pixels (rows, columns) in row-major order."""
+    the slightly blurred image (`_Gradient`; None without `gradient`) used for normals and
+    sub-pixel positions, and the mask's pixels (rows, columns) in row-major order."""
     edges = cv2.Canny(image, params.canny_low, params.canny_high, L2gradient=True)
-    grad = _colour_gradient(cv2.GaussianBlur(image, (3, 3), 0))
+    grad = _colour_gradient(cv2.GaussianBlur(image, (3, 3), 0)) if gradient else None
     border = int(np.ceil(params.colour_offset_px)) + 2
     edges[:border] = 0
     edges[-border:] = 0
     edges[:, :border] = 0
     edges[:, -border:] = 0
-    if params.min_chain > 1:
-        _n_cc, labels, stats, _ = cv2.connectedComponentsWithStats(edges, connectivity=8)
-        small = stats[:, cv2.CC_STAT_AREA] < params.min_chain
+    ys, xs = _nonzero(edges)
+    if params.min_chain > 1 and len(ys):
+        # Chain sizes: the pixels per 8-connected component (its label), counted over the
+        # edge pixels (cheaper than connectedComponentsWithStats' boxes and centroids).
+        # (16-bit labels where there cannot be 2^16 components: half the memory.)
+        ltype = cv2.CV_16U if len(ys) < (1 << 16) - 1 else cv2.CV_32S
+        n_cc, labels = cv2.connectedComponents(edges, connectivity=8, ltype=ltype)
+        lab = labels[ys, xs]
+        small = np.bincount(lab, minlength=n_cc) < params.min_chain
         small[0] = False
-        ys, xs = _nonzero(edges)
-        drop = small[labels[ys, xs]]
+        drop = small[lab]
         edges[ys[drop], xs[drop]] = 0
-        return edges, grad, (ys[~drop], xs[~drop])
-    return edges, grad, _nonzero(edges)
+        keep = ~drop
+        return edges, grad, (ys[keep], xs[keep])
+    return edges, grad, (ys, xs)
 
 
 def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,7 +258,7 @@ def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def edge_mask(image: np.ndarray, params: EdgeParams = EdgeParams()) -> np.ndarray:
     """2-D edge pixels (h, w) bool of an RGB image: Canny without short chains, all directions."""
-    return _canny(image, params)[0] > 0
+    return _canny(image, params, gradient=False)[0] > 0
 
 
 def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_out=None) -> Edges2D:
@@ -267,8 +274,9 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     ys, xs, nx, ny, m0 = ys[keep], xs[keep], nx[keep], ny[keep], m0[keep]
     xf = xs.astype(float)
     yf = ys.astype(float)
-    mp = grad.magnitude(xf + nx, yf + ny)
-    mm = grad.magnitude(xf - nx, yf - ny)
+    mp, mm = grad.magnitude(
+        np.concatenate((xf + nx, xf - nx)), np.concatenate((yf + ny, yf - ny))
+    ).reshape(2, len(xf))
     denom = mp - 2.0 * m0 + mm
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(denom < -1e-6, 0.5 * (mm - mp) / denom, 0.0)
@@ -276,10 +284,15 @@ def detect_edges(image: np.ndarray, params: EdgeParams = EdgeParams(), _canny_ou
     # The edge line n . (q - (p + delta n)) = 0 crosses row y at x = px + delta / nx.
     x_sub = xf + delta / nx
     k = params.colour_offset_px
-    c_plus = _bilinear(image, xf + k * nx, yf + k * ny, 1.0 / 255.0)
-    c_minus = _bilinear(image, xf - k * nx, yf - k * ny, 1.0 / 255.0)
+    kx, ky = k * nx, k * ny
+    colours = _bilinear(
+        image, np.concatenate((xf + kx, xf - kx)), np.concatenate((yf + ky, yf - ky)), 1.0 / 255.0
+    )  # (2n, 3): the +normal side, then the -normal side
     return Edges2D(
-        x_sub, ys.astype(np.int32), np.stack([nx, ny], 1), np.stack([c_plus, c_minus], 1)
+        x_sub,
+        ys.astype(np.int32),
+        np.stack([nx, ny], 1),
+        colours.reshape(2, len(xf), 3).transpose(1, 0, 2).copy(),
     )
 
 
@@ -457,20 +470,22 @@ def _fit_along_edges(
     sy = np.clip(
         np.round(y[:, None].astype(float) + s[None] * ty[:, None]).astype(np.int32), 0, h - 1
     )
-    ds = dmap[sy, sx].astype(float)  # (n, 2k+1)
-    ok = np.isfinite(ds)
+    ds = dmap.ravel().take(sy * w + sx).astype(float)  # (n, 2k+1)
+    finite = np.isfinite(ds)
+    ok = finite
     dz = np.where(ok, ds, 0.0)
     for _ in range(3):
         wgt = ok.astype(float)
         cnt = ok.sum(axis=1)
         sm = (wgt * s).sum(1) / np.maximum(cnt, 1)
         dm = (wgt * dz).sum(1) / np.maximum(cnt, 1)
-        sxx = (wgt * (s - sm[:, None]) ** 2).sum(1)
-        sxd = (wgt * (s - sm[:, None]) * (dz - dm[:, None])).sum(1)
+        s_c = s - sm[:, None]
+        sxx = (wgt * s_c**2).sum(1)
+        sxd = (wgt * s_c * (dz - dm[:, None])).sum(1)
         g = np.where(sxx > 1e-9, sxd / np.maximum(sxx, 1e-9), 0.0)
         d0 = dm - g * sm
         resid = np.abs(dz - (d0[:, None] + g[:, None] * s))
-        ok = np.isfinite(ds) & (resid < params.max_disparity_residual)
+        ok = finite & (resid < params.max_disparity_residual)
     support = (cnt >= params.min_support) & (sxx > 1e-9)
     return d0, g, support
 
@@ -497,6 +512,37 @@ def _in_roi(e: Edges2D, roi, shift: float = 0.0) -> np.ndarray:
         return np.ones(len(e.x), bool)
     (u0, v0), (u1, v1) = roi
     return (e.x >= u0 - shift) & (e.x <= u1) & (e.y >= v0) & (e.y <= v1)
+
+
+def _clear_outside(m: np.ndarray, rows: slice, cols: slice) -> None:
+    """Set m (h, w) to False outside m[rows, cols] (in place; Python's slice rules)."""
+    h, w = m.shape
+    r0, r1, _ = rows.indices(h)
+    c0, c1, _ = cols.indices(w)
+    if r1 <= r0 or c1 <= c0:
+        m[:] = False
+        return
+    m[:r0] = False
+    m[r1:] = False
+    m[r0:r1, :c0] = False
+    m[r0:r1, c1:] = False
+
+
+def _unshared(every: Edges2D, kept: np.ndarray) -> np.ndarray:
+    """True (n,) for the pixels of `every` whose key (row, column rounded to 1/8 px) no pixel
+    every[kept] has. The kept ones have their own key; the others are looked up among the
+    sorted keys of the kept ones."""
+    out = np.ones(len(every.x), bool)
+    if len(kept) == 0:
+        return out
+    key = every.y.astype(np.int64) * 100000 + np.round(every.x * 8).astype(np.int64)
+    out[kept] = False
+    rest = np.flatnonzero(out)
+    if len(rest):
+        sorted_keys = np.sort(key[kept])
+        pos = np.minimum(np.searchsorted(sorted_keys, key[rest]), len(sorted_keys) - 1)
+        out[rest[sorted_keys[pos] == key[rest]]] = False
+    return out
 
 
 def _subset(e: Edges2D, m: np.ndarray) -> Edges2D:
@@ -599,15 +645,10 @@ def extract_descriptors(
             m = mask > 0
             if roi is not None:
                 (u0, v0), (u1, v1) = roi
-                box = np.zeros_like(m)
                 lo_u = 0 if mask is canny_r[0] else max(int(u0), 0)
-                box[max(int(v0), 0) : int(v1) + 1, lo_u : int(u1) + 1] = True
-                m &= box
+                _clear_outside(m, slice(max(int(v0), 0), int(v1) + 1), slice(lo_u, int(u1) + 1))
             if floor is not None:
-                floor_px = np.ones(len(every.x), bool)
-                if len(kept):
-                    key = every.y.astype(np.int64) * 100000 + np.round(every.x * 8).astype(np.int64)
-                    floor_px = ~np.isin(key, key[kept])
+                floor_px = _unshared(every, kept)
                 xi = np.clip(np.round(every.x[floor_px]).astype(int), 0, m.shape[1] - 1)
                 m[every.y[floor_px], xi] = False
             masks.append(m)
