@@ -59,7 +59,7 @@ CUTOFF_RELATIVE_ERROR = 1e-3
 """Bound on |evaluate - exact sum|, as a fraction of (a lower bound of) the density's peak."""
 
 _KNN_FALLBACK = 16
-_KNN_FIRST = 16
+_KNN_LEVELS = (16, 128)  # k of the bounded nearest-neighbour passes of _GaussianSum
 _MAX_PAIRS = 4_000_000
 _MIN_QUAT_NORM = 1e-9
 
@@ -186,28 +186,18 @@ class _GaussianSum:
     def truncated(self, z: np.ndarray, radius: float) -> np.ndarray:
         """sum over the centres within `radius` of each row of z (m, dim) -> (m,).
 
-        First a k-nearest search bounded by `radius` (k = 16, the cheap common case); queries
-        whose 16th neighbour is still within reach are redone with a dual-tree search of all
-        centres within `radius`. Every centre within `radius` is counted exactly once.
+        k-nearest searches bounded by `radius`, first with k = 16 (the cheap common case), then
+        with k = 128 for the queries whose 16th neighbour is still within reach; queries whose
+        128th is too are redone with a dual-tree search of all centres within `radius`. Every
+        centre within `radius` is counted exactly once.
         """
-        m = z.shape[0]
-        n = self.tree.n
-        k = min(_KNN_FIRST, n)
-        out = np.empty(m)
-        crowded = []
-        chunk = _MAX_PAIRS // k
-        for a in range(0, m, chunk):
-            zc = z[a : a + chunk]
-            dist, idx = self.tree.query(zc, k=k, distance_upper_bound=radius)
-            dist = dist.reshape(zc.shape[0], k)
-            hit = np.flatnonzero(dist < np.inf)  # misses come back as (inf, n)
-            d_hit = dist.ravel()[hit]
-            terms = self.weights[idx.ravel()[hit]] * np.exp(-0.5 * d_hit * d_hit)
-            out[a : a + zc.shape[0]] = np.bincount(hit // k, terms, minlength=zc.shape[0])
-            if k < n:
-                crowded.append(a + np.flatnonzero(dist[:, -1] < np.inf))
-        rows = np.concatenate(crowded) if crowded else np.empty(0, dtype=int)
-        chunk = max(256, _MAX_PAIRS // n)
+        out = np.empty(z.shape[0])
+        rows = np.arange(z.shape[0])
+        for k in _KNN_LEVELS:
+            if rows.size == 0:
+                return out
+            rows = self._nearest_sum(z, rows, min(k, self.tree.n), radius, out)
+        chunk = max(256, _MAX_PAIRS // self.tree.n)
         for a in range(0, rows.size, chunk):
             sel = rows[a : a + chunk]
             qtree = cKDTree(z[sel], leafsize=32, balanced_tree=False, compact_nodes=False)
@@ -215,6 +205,23 @@ class _GaussianSum:
             terms = self.weights[pairs["j"]] * np.exp(-0.5 * pairs["v"] ** 2)
             out[sel] = np.bincount(pairs["i"], terms, minlength=sel.size)
         return out
+
+    def _nearest_sum(self, z, rows, k: int, radius: float, out: np.ndarray) -> np.ndarray:
+        """out[rows] = the sum over the (at most k) nearest centres within `radius`; returns
+        the rows whose k-th neighbour is within `radius` (there may be more: not done)."""
+        crowded = []
+        chunk = _MAX_PAIRS // k
+        for a in range(0, rows.size, chunk):
+            sel = rows[a : a + chunk]
+            dist, idx = self.tree.query(z[sel], k=k, distance_upper_bound=radius)
+            dist = dist.reshape(sel.size, k)
+            hit = np.flatnonzero(dist < np.inf)  # misses come back as (inf, n)
+            d_hit = dist.ravel()[hit]
+            terms = self.weights[idx.ravel()[hit]] * np.exp(-0.5 * d_hit * d_hit)
+            out[sel] = np.bincount(hit // k, terms, minlength=sel.size)
+            if k < self.tree.n:
+                crowded.append(sel[dist[:, -1] < np.inf])
+        return np.concatenate(crowded) if crowded else np.empty(0, dtype=int)
 
     def log_nearest(self, z: np.ndarray, k: int) -> np.ndarray:
         """log of the sum over the k nearest centres of each row of z (m, dim) -> (m,)."""

@@ -167,10 +167,11 @@ def test_evaluate_matches_exact_sum_within_cutoff_error(bandwidth):
     assert np.allclose(approx[anti][near], ref[anti][near], rtol=1e-2)
 
 
-def test_evaluate_in_a_crowd_of_kernels():
-    # More kernels within the cutoff than the first nearest-neighbour pass returns (16).
+@pytest.mark.parametrize("n, crowd", [(80, 16), (400, 128)])
+def test_evaluate_in_a_crowd_of_kernels(n, crowd):
+    # More kernels within the cutoff than the first nearest-neighbour pass returns (16), and
+    # than the second (128), which leaves the dual-tree search.
     rng = np.random.default_rng(12)
-    n = 80
     p = 0.002 * rng.standard_normal((n, 3))
     q = quat_mul(
         [0.0, 0.6, 0.8, 0.0], axis_angle_to_quat(rng.standard_normal((n, 3)), 0.02 * rng.random(n))
@@ -186,7 +187,7 @@ def test_evaluate_in_a_crowd_of_kernels():
     c = np.vstack([np.hstack([p / s, sk * d.quaternions]) for sk in (math.sqrt(k), -math.sqrt(k))])
     dist2 = ((z[:, None, :] - c[None]) ** 2).sum(-1)
     within = dist2 <= d.cutoff_radius**2
-    assert within.sum(1).max() > 16
+    assert within.sum(1).max() > crowd
     b = d.peak_kernel_value / (1 + math.exp(-2 * k))
     brute = b * (np.tile(d.weights, 2) * np.exp(-0.5 * dist2) * within).sum(1)
     assert np.allclose(approx, brute, rtol=1e-9)
