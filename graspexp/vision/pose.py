@@ -1107,10 +1107,10 @@ class PoseEstimator:
             return PoseEstimate(False, None, 0, 0.0, 0.0, 0.0, np.inf, 0.0, "object not visible")
         near, images = prepared
         near_tree = cKDTree(near.positions)
-        if prior is not None and prior.ok and p.batched:
-            r0 = se3.quat_to_matrix(np.asarray(prior.pose.quaternion, dtype=float))[None]
-            t0 = np.asarray(prior.pose.position, dtype=float)[None]
-            est = self._best_of(*self._refine_batch(r0, t0, near, images), near, near_tree, images)
+        if prior is not None and prior.ok:
+            r0 = se3.quat_to_matrix(np.asarray(prior.pose.quaternion, dtype=float))
+            est = self._refined_best([(r0, np.asarray(prior.pose.position, dtype=float))],
+                                     near, near_tree, images)  # fmt: skip
             moved = est.pose is not None and (
                 np.linalg.norm(est.pose.position - prior.pose.position) > p.track_max_shift
                 or se3.quat_angle(est.pose.quaternion, prior.pose.quaternion)
@@ -1118,14 +1118,19 @@ class PoseEstimator:
             )
             if est.ok and not moved and est.score >= p.track_min_score_ratio * prior.score:
                 return replace(est, tracked=True)
-        kept = self._coarse(near, images)
+        return self._refined_best(self._coarse(near, images), near, near_tree, images)
+
+    def _refined_best(self, hyps, near: Descriptors, near_tree: cKDTree, images) -> PoseEstimate:
+        """Refine hypotheses [(rotation (3, 3), translation (3,)), ...] and judge the best
+        scoring one (batched, or one at a time as the reference)."""
+        p = self.params
         if p.batched:
             rots, trs = self._refine_batch(
-                np.stack([r for r, _ in kept]), np.stack([t for _, t in kept]), near, images
+                np.stack([r for r, _ in hyps]), np.stack([t for _, t in hyps]), near, images
             )
             return self._best_of(rots, trs, near, near_tree, images)
         best = None
-        for rot, tr in kept:
+        for rot, tr in hyps:
             rot, tr = self._refine(rot, tr, near, images)
             inl, fs, fm = self._score3d(rot, tr, near, near_tree)
             fe = fx = 1.0
