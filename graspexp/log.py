@@ -177,8 +177,15 @@ TRIAL_SCHEMA = _object_schema(
         "reason": {"type": "string"},
         "grasp_in_object": _GX_POSE,
         "grasp_in_world": _GX_POSE,
-        "object_to_world_true": _GX_POSE,
-        "object_to_world_estimated": _GX_POSE,
+        "object_to_world_true": {
+            **_GX_POSE,
+            "description": "the object's true pose (the supervisor's) when the trial took its "
+            "stereo pair, or at its start when it kept a standing estimate",
+        },
+        "object_to_world_estimated": {
+            **_GX_POSE,
+            "description": "the pose estimate the trial's grasp was aligned with",
+        },
         "density_value": {"type": ["number", "null"]},
         "wall_s": {"type": "number", "minimum": 0, "description": "wall-clock duration (s)"},
         "sim_s": {"type": "number", "minimum": 0, "description": "simulated duration (s)"},

@@ -71,6 +71,7 @@ class TrialContext:
     approach: np.ndarray | None = None  # (k, 6) joint waypoints pre-grasp -> grasp
     plan: PlanResult | None = None
     object_before_close: Pose | None = None
+    object_true: Pose | None = None  # the true pose when the trial's stereo pair was taken
     payload_mass: float | None = None
     events: dict = field(default_factory=dict)
     timing: dict = field(
@@ -179,7 +180,7 @@ class GraspTrials:
             "path": list(result.path),
             "grasp_in_object": ctx.grasp_in_object,
             "grasp_in_world": ctx.grasp_in_world,
-            "object_to_world_true": true_start,
+            "object_to_world_true": true_start if ctx.object_true is None else ctx.object_true,
             "object_to_world_estimated": estimate_used,
             "density_value": ctx.density_value,
             "plan": None if ctx.plan is None else ctx.plan.to_dict(),
@@ -267,13 +268,22 @@ class GraspTrials:
         return self._perception
 
     def estimate_pose(self, ctx: TrialContext) -> str:
-        """Park the arm out of view, take a stereo pair, estimate the object's pose. When the
+        """Open the fingers (a slipped object may still hang in them), park the arm out of
+        view, wait until the scene is still, take a stereo pair, estimate the object's pose.
+        (The wait ends when the physics says the object is at rest, as a robot watching its
+        images for motion would; nothing of the object's state reaches the estimate.) When the
         pair shows the scene of the standing estimate unchanged (an error that did not move
         the object), that estimate stands (the robot's own change detection, images only).
         When it changed (a push), the standing estimate is the prior that perception tries
         before its hypothesis search (see `PoseEstimator.estimate`). After a drop there is no
         standing estimate."""
+        if self.scene.finger_gap() < self.platform.gripper.max_opening - 0.001:
+            self._do(ctx, self.robot.open_gripper)  # let go of what the fingers may still hold
         self._do(ctx, self.robot.park)
+        t = time.perf_counter()
+        self.robot.settle()  # wait for the scene to be still (a pushed object may still move)
+        ctx.timing["physics_s"] += time.perf_counter() - t
+        ctx.object_true = self.scene.object_pose()  # the supervisor's, for the record
         t = time.perf_counter()
         left, right = self.perception.camera.render(self.scene.data)
         seen = self._seen
