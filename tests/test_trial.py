@@ -189,6 +189,34 @@ def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_a
     assert np.linalg.norm(third.position - first.position) > 0.0005  # a new estimate
 
 
+def test_an_object_still_in_the_fingers_is_let_go_and_seen_at_rest(tmp_path, config):
+    """After a lift, whatever the fingers hold is let go before the park (it does not ride
+    along to the park pose), and the stereo pair is taken once the object is still: the
+    record's true pose is the one the pair shows, and the estimate matches it."""
+    from graspexp.trial import TrialContext
+
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    rec, _ = run_one(runner)
+    assert rec["outcome"] == "s"
+    # Stage a grasp that holds: the same handle grasp, lifted, then a new estimate.
+    runner.estimate = runner.scene.object_pose()
+    runner.start = "sample_grasp"
+    ctx = TrialContext(TrialLog(0), np.random.default_rng(0), float(runner.scene.data.time))
+    for state in ("sample_grasp", "plan", "approach", "close", "lift"):
+        assert runner.handlers[state](ctx) == "ok", state
+    assert runner.scene.object_pose().position[2] > 0.1  # in the air, in the fingers
+    assert runner.estimate_pose(ctx) == "ok"
+    d, dof = runner.scene.data, runner.scene.ids.object_dof
+    now = runner.scene.object_pose()
+    assert runner.scene.finger_gap() > runner.platform.gripper.max_opening - 0.002
+    assert now.position[2] < 0.05  # on the floor, not at the park pose
+    assert np.linalg.norm(d.qvel[dof : dof + 3]) < 0.02  # at rest when the pair was taken
+    assert np.allclose(ctx.object_true.position, now.position)
+    # The estimate is of the object where it came to rest (its xy: this resting pose is one
+    # where the pan's face-up and face-down hypotheses are hard to tell apart).
+    assert np.linalg.norm(runner.estimate.position[:2] - now.position[:2]) < 0.005
+
+
 def test_unchanged_counts_pixels_over_the_level_in_any_channel():
     """The rule of UNCHANGED_LEVELS / UNCHANGED_PIXELS, at its boundaries, and against a
     direct per-pixel count on random changes."""
