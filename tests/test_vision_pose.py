@@ -219,3 +219,22 @@ def test_a_pushed_object_is_tracked_from_the_prior_and_a_wrong_prior_falls_back(
     # A failed estimate is no prior.
     est = perception.estimate_view(view, np.random.default_rng(0), prior=replace(e0, ok=False))
     assert not est.tracked
+
+
+def test_the_yaw_search_turns_a_round_object_about_its_axis(setup):
+    """A pose off by a few degrees of yaw about the object's own axis (the pan's disk, the
+    basket) is turned back by the yaw search, which also pivots about the object frame's
+    origin; about the visible centroid alone, the turn would move the round part away."""
+    obj, scene, robot, perception = setup
+    if obj.name == "knife":
+        pytest.skip("the knife is not round about its frame's origin")
+    est = perception.estimator
+    truth = _rest(scene, robot, est.vm.stable[0][0], 2.0, np.array([0.45, -0.10]))
+    view, _t = perception.look()
+    _near, images = est._prepare(view.descriptors, view.edges, np.random.default_rng(0))
+    off = np.radians(6.0)
+    rot = se3.quat_to_matrix(se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), off))
+    r0 = rot @ se3.quat_to_matrix(truth.quaternion)
+    r1, t1 = est._yaw_search(r0, np.asarray(truth.position, float), images)
+    ep, er = pose_error(se3.Pose(t1, se3.matrix_to_quat(r1)), truth, obj.symmetries)
+    assert er < np.radians(2.0) and ep < 0.002

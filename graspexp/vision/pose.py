@@ -85,6 +85,7 @@ class PoseParams:
     yaw_search_step_deg: float = 1.5
     yaw_search_explained: int = 5  # turns (best by the soft edge score) scored by 'explained'
     yaw_search_points: int | None = 150  # the soft edge score's points (even subset; None: all)
+    yaw_search_about_origin: bool = True  # also turn about the object frame's origin
     edge_tolerance_px: float = 2.0
     min_scene: int = 3
     min_inliers: int = 8
@@ -829,8 +830,28 @@ class PoseEstimator:
             n += int(ok.sum())
         return a, b, n
 
+    def _yaw_turns(self, centroid: np.ndarray, origin: np.ndarray):
+        """The yaw search's candidates for H poses: turns (K,) (rad) and, per pose and turn,
+        the pivot (H, K, 3) the turn is about: the visible model's centroid (H, 3) for every
+        turn, the current pose (turn 0) first, as it wins ties; then, with
+        `yaw_search_about_origin`, the same turns but 0 about the object frame's origin
+        (H, 3). (Turning a nearly round object, the pan's disk or the basket, about its axis
+        keeps the round part in place and moves only the rest, such as a handle.)"""
+        p = self.params
+        steps = np.radians(
+            np.arange(-p.yaw_search_deg, p.yaw_search_deg + 1e-9, p.yaw_search_step_deg)
+        )
+        steps = steps[steps != 0.0]
+        turns = np.r_[0.0, steps]
+        pivots = np.repeat(centroid[:, None], len(turns), axis=1)
+        if p.yaw_search_about_origin:
+            turns = np.r_[turns, steps]
+            pivots = np.concatenate([pivots, np.repeat(origin[:, None], len(steps), axis=1)], 1)
+        return turns, pivots
+
     def _yaw_search(self, rot, tr, images: _Images | None):
-        """Turn about the vertical through the visible model's centroid to the best 2-D edge
+        """Turn about the vertical through the visible model's centroid (and, with
+        `yaw_search_about_origin`, through the object frame's origin) to the best 2-D edge
         score over +-`yaw_search_deg` (steps of `yaw_search_step_deg`): soft edge agreement x
         edges explained, the latter (costly) for the `yaw_search_explained` best turns by the
         former only; the former over an even subset of at most `yaw_search_points` of the
@@ -840,13 +861,10 @@ class PoseEstimator:
             return rot, tr
         idx, _t = self._visible(self._view(rot, tr))
         c = self.model.positions[idx].mean(axis=0) @ rot.T + tr
-        steps = np.radians(
-            np.arange(-p.yaw_search_deg, p.yaw_search_deg + 1e-9, p.yaw_search_step_deg)
-        )
-        steps = np.r_[0.0, steps[steps != 0.0]]  # the current pose first: it wins ties
+        steps, pivots = self._yaw_turns(c[None], tr[None])
         rz = _rot_z(steps)
         rots = rz @ rot
-        trs = np.einsum("kij,j->ki", rz, tr - c) + c
+        trs = np.einsum("kij,kj->ki", rz, tr - pivots[0]) + pivots[0]
         # Each candidate scores its own visible subset (the view can change as it turns).
         d = np.einsum("kji,kj->ki", rots, self.rig - trs)
         views = self.vm.nearest_view(d / np.linalg.norm(d, axis=1, keepdims=True))
@@ -919,14 +937,11 @@ class PoseEstimator:
         h = len(rot)
         _idx, _valid, cen = self._visible_padded(self._views(rot, tr))
         c = np.einsum("hij,hj->hi", rot, cen) + tr
-        steps = np.radians(
-            np.arange(-p.yaw_search_deg, p.yaw_search_deg + 1e-9, p.yaw_search_step_deg)
-        )
-        steps = np.r_[0.0, steps[steps != 0.0]]  # the current pose first: it wins ties
+        steps, pivots = self._yaw_turns(c, tr)
         k = len(steps)
         rz = _rot_z(steps)
         rots = np.matmul(rz[None], rot[:, None]).reshape(h * k, 3, 3)
-        trs = (np.einsum("kij,hj->hki", rz, tr - c) + c[:, None]).reshape(h * k, 3)
+        trs = (np.einsum("kij,hkj->hki", rz, tr[:, None] - pivots) + pivots).reshape(h * k, 3)
         views = self._views(rots, trs)
         pad, valid, _cen = self._visible_padded(views)
         fp, fv = pad, valid
