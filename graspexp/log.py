@@ -472,6 +472,27 @@ def normalize_trial_record(record: Mapping[str, Any]) -> dict:
 # ------------------------------------------------------------------------------ TrialLog
 
 
+def _xyzw(quaternions: np.ndarray) -> np.ndarray:
+    """Quaternions (..., 4) (w, x, y, z) in foxglove's order (x, y, z, w)."""
+    return np.ascontiguousarray(quaternions[..., [1, 2, 3, 0]])
+
+
+def _transforms(children, positions: list, rotations: list, parent: str) -> dict:
+    """A foxglove.FrameTransforms payload (without timestamps) of child_to_parent frames:
+    positions [[x, y, z], ...] (m) and rotations [[x, y, z, w], ...], one per child."""
+    return {
+        "transforms": [
+            {
+                "parent_frame_id": parent,
+                "child_frame_id": child,
+                "translation": {"x": p[0], "y": p[1], "z": p[2]},
+                "rotation": {"x": r[0], "y": r[1], "z": r[2], "w": r[3]},
+            }
+            for child, p, r in zip(children, positions, rotations, strict=True)
+        ]
+    }
+
+
 @dataclass
 class TrialLog:
     """The messages of one trial, buffered until `RunLog.write_trial` writes them together.
@@ -589,25 +610,11 @@ class TrialLog:
     ) -> None:
         """`frames` of many children at once: positions (n, 3) m and quaternions (n, 4)
         (w, x, y, z) of child_to_parent (the fast path for the robot's links)."""
-        pos = np.asarray(positions, dtype=float).reshape(-1, 3).tolist()
-        quat = np.asarray(quaternions, dtype=float).reshape(-1, 4).tolist()
+        pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+        quat = np.asarray(quaternions, dtype=float).reshape(-1, 4)
         if not (len(pos) == len(quat) == len(children)):
             raise ValueError("frame_arrays: children, positions and quaternions differ in length")
-        self._add(
-            TF_TOPIC,
-            t,
-            {
-                "transforms": [
-                    {
-                        "parent_frame_id": parent,
-                        "child_frame_id": child,
-                        "translation": {"x": p[0], "y": p[1], "z": p[2]},
-                        "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
-                    }
-                    for child, p, q in zip(children, pos, quat, strict=True)
-                ]
-            },
-        )
+        self._add(TF_TOPIC, t, _transforms(children, pos.tolist(), _xyzw(quat).tolist(), parent))
 
     def samples(
         self,
@@ -665,8 +672,7 @@ class TrialLog:
         force, torque = ft[:, :3].tolist(), ft[:, 3:].tolist()
         res_force, res_torque = residual[:, :3].tolist(), residual[:, 3:].tolist()
         gaps, pos_l = gap.tolist(), pos.tolist()
-        # (w, x, y, z) -> foxglove's x, y, z, w
-        rot = np.ascontiguousarray(quat[..., [1, 2, 3, 0]]).tolist()
+        rot = _xyzw(quat).tolist()
         wall = time.time_ns()
         trial = self.trial
         append = self.messages.append
@@ -688,16 +694,7 @@ class TrialLog:
                 )
             )
             append((GRIPPER_TOPIC, ti, wall, {"trial": trial, "gap": gaps[i], "command": None}))
-            transforms = [
-                {
-                    "parent_frame_id": parent,
-                    "child_frame_id": child,
-                    "translation": {"x": p[0], "y": p[1], "z": p[2]},
-                    "rotation": {"x": r[0], "y": r[1], "z": r[2], "w": r[3]},
-                }
-                for child, p, r in zip(children, pos_l[i], rot[i], strict=True)
-            ]
-            append((TF_TOPIC, ti, wall, {"transforms": transforms}))
+            append((TF_TOPIC, ti, wall, _transforms(children, pos_l[i], rot[i], parent)))
 
     def pose(self, t: float, name: str, pose: Pose, frame_id: str = "world") -> None:
         """A named pose (e.g. object_true, object_estimated, grasp) as foxglove.PoseInFrame on
@@ -1222,8 +1219,7 @@ _MESSAGE_TIME = operator.itemgetter(1)  # a TrialLog message's t (the sort is st
 def _stamped(payload: dict, log_time: int, kind: int) -> dict:
     """A foxglove payload with its timestamp(s) of log_time (ns), in a new dict (the
     TrialLog's own stays as it is)."""
-    sec, nsec = divmod(log_time, 1_000_000_000)
-    stamp = {"sec": sec, "nsec": nsec}
+    stamp = foxglove_time(log_time)
     if kind == _TRANSFORMS:
         transforms = [{"timestamp": stamp, **tr} for tr in payload["transforms"]]
         return {**payload, "transforms": transforms}
