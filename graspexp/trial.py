@@ -12,8 +12,9 @@ What the robot knows: the images (pose estimate), its joint encoders, the F/T se
 finger gap. What only the supervisor knows (ground truth): the object's true pose and the true
 contacts; the supervisor uses them to report collisions the robot missed, and to re-place the
 object when it lands out of reach or out of view, or when no grasp could be executed for a long
-streak of trials (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). Nothing of it reaches the estimate, the
-density or the planner.
+streak of trials (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). The physics also says when the object
+has come to rest, which decides only how long the robot waits before it takes its images.
+Nothing of it reaches the estimate, the density or the planner.
 """
 
 from __future__ import annotations
