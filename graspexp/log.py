@@ -880,6 +880,64 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iter
         yield LogMessage(a.topic, sc.name if sc else "", rec.log_time, rec.publish_time, data)
 
 
+@dataclass
+class TrialSlice:
+    """What `read_trial_slice` reads of a complete log: its run header, the trial records
+    before the slice's messages (file order), and those messages (file order)."""
+
+    header: dict
+    before: list[dict]
+    messages: list[LogMessage]
+
+
+def read_trial_slice(path: str | Path, start: int | None, stop: int | None) -> TrialSlice | None:
+    """The messages of the trials with index in [start, stop) (None: open) of a complete log,
+    read through the MCAP summary's indexes: the trial records, then only the chunks of the
+    time window from the end of the record before the first trial in the slice to the last
+    one's record (each trial's messages precede its record on the run clock; a window holds
+    whole trials). None when the log has no usable summary (a killed or damaged file), or
+    anything fails: `read_messages` then reads it whole, tolerantly."""
+    from mcap.reader import SeekingReader
+
+    def inside(k: Any) -> bool:
+        return isinstance(k, int) and (start is None or k >= start) and (stop is None or k < stop)
+
+    try:
+        with Path(path).open("rb") as f:
+            reader = SeekingReader(f, validate_crcs=True)
+            if reader.get_header().profile != PROFILE:
+                return None
+            summary = reader.get_summary()
+            if summary is None or not summary.chunk_indexes:
+                return None
+            header = next(
+                (_decode_header(m.metadata) for m in reader.iter_metadata()
+                 if m.name == RUN_METADATA),
+                None,
+            )  # fmt: skip
+            if header is None:
+                return None
+            records = [
+                (m.log_time, _decode(ch, m))
+                for _sc, ch, m in reader.iter_messages(topics=[TRIAL_TOPIC], log_time_order=False)
+            ]
+            hits = [i for i, (_t, r) in enumerate(records) if inside(r.get("trial"))]
+            if not hits:
+                return TrialSlice(header, [r for _t, r in records], [])
+            lo = records[hits[0] - 1][0] + 1 if hits[0] > 0 else 0
+            hi = records[hits[-1]][0]
+            messages = [
+                LogMessage(ch.topic, sc.name if sc else "", m.log_time, m.publish_time,
+                           _decode(ch, m))
+                for sc, ch, m in reader.iter_messages(
+                    starting_at=lo, ending_at=hi, log_time_order=False
+                )
+            ]  # fmt: skip
+            return TrialSlice(header, [r for t, r in records if t < lo], messages)
+    except Exception:  # whatever the indexed reading trips on, the whole, tolerant read copes
+        return None
+
+
 def scan(path: str | Path) -> LogScan:
     """Read a whole log tolerantly: header, complete trial records, damage."""
     reader = _Reader(path)

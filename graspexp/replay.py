@@ -56,6 +56,7 @@ from graspexp.log import (
     TRIAL_TOPIC,
     LogMessage,
     read_messages,
+    read_trial_slice,
     scan,
 )
 
@@ -653,8 +654,14 @@ def replay(
     if isinstance(trials, str):
         trials = parse_trial_range(trials)
     log_path = Path(log_path)
-    info = scan(log_path)
-    if info.header is None:
+    # A slice of a complete log is read through its index; anything else, whole.
+    sliced = None if trials is None else read_trial_slice(log_path, *trials)
+    if sliced is None:
+        info = scan(log_path)
+        header, damage = info.header, info.damage
+    else:
+        header, damage = sliced.header, None
+    if header is None:
         raise LogError(f"{log_path}: not a graspexp log (no run header)")
     if out is None and not spawn:
         out = log_path.with_suffix(".rrd")
@@ -669,15 +676,21 @@ def replay(
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_name(out.name + ".tmp")
         rec.save(tmp)
-    rec.send_recording_name(f"{info.header.get('object', '?')} {info.header.get('mode', '')}")
-    conv = _Converter(rec, info.header, chunk_rows)
-    object_mesh = _object_mesh(info.header) if mesh else None
+    rec.send_recording_name(f"{header.get('object', '?')} {header.get('mode', '')}")
+    conv = _Converter(rec, header, chunk_rows)
+    object_mesh = _object_mesh(header) if mesh else None
     conv.static_scene(object_mesh)
-    summary = ReplaySummary(out=out, damage=info.damage)
+    summary = ReplaySummary(out=out, damage=damage)
     if mesh and object_mesh is None:
-        summary.notes.append(f"no mesh for object {info.header.get('object')!r}: drawing axes")
+        summary.notes.append(f"no mesh for object {header.get('object')!r}: drawing axes")
     try:
-        summary.messages, summary.trials = convert(read_messages(log_path), conv, trials)
+        if sliced is None:
+            messages = read_messages(log_path)
+        else:
+            for record in sliced.before:  # the running counts start with the earlier trials
+                conv.count(record)
+            messages = sliced.messages
+        summary.messages, summary.trials = convert(messages, conv, trials)
         conv.columns.flush()
         rec.flush()
     except BaseException:

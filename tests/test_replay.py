@@ -390,3 +390,37 @@ def test_a_damaged_logs_trial_in_flight_keeps_its_index(tmp_path):
     in_flight = {r["trial"] for r in rows["/joints/joint1"]} - {0, 1}
     assert in_flight == {2}
     assert {r["trial"] for r in rows["/world/robot/link1"]} <= {0, 1, 2}
+
+
+@pytest.mark.parametrize("chunk_size", [512 * 1024, 2048])
+def test_a_slice_read_through_the_index_is_the_slice_read_whole(tmp_path, monkeypatch, chunk_size):
+    """A complete log's slice comes through the MCAP index (only its chunks are read); the
+    recording is the one the whole, streaming read gives, for open and closed ranges, and
+    with trials that span several chunks."""
+    from graspexp import log as log_mod
+
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log, n=5, chunk_size=chunk_size)
+    for text in ("1:3", "0:1", "3:", ":2", "4"):
+        lo, hi = replay_mod.parse_trial_range(text)
+        sliced = log_mod.read_trial_slice(log, lo, hi)
+        assert sliced is not None and sliced.header["object"] == HEADER["object"]
+        whole = {m.log_time for m in log_mod.read_messages(log)}
+        assert {m.log_time for m in sliced.messages} < whole  # a part: the index was used
+        indexed = recorded_rows(replay_mod.replay(log, tmp_path / "i.rrd", trials=text).out)
+        with monkeypatch.context() as m:
+            m.setattr(replay_mod, "read_trial_slice", lambda *a: None)
+            streamed = recorded_rows(replay_mod.replay(log, tmp_path / "s.rrd", trials=text).out)
+        assert indexed == streamed, text
+
+
+def test_a_cut_log_has_no_index_and_is_read_whole(tmp_path):
+    from graspexp import log as log_mod
+
+    log = tmp_path / "trials.mcap"
+    synthetic_log(log, n=3)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(log.read_bytes()[:-300])  # the summary and footer are gone
+    assert log_mod.read_trial_slice(cut, 1, 2) is None
+    summary = replay_mod.replay(cut, tmp_path / "cut.rrd", trials="1:2")
+    assert summary.trials == 1 and summary.damage is not None
