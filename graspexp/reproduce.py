@@ -627,6 +627,51 @@ def _pct(k: int, n: int) -> str:
     return f"{100 * k / n:.0f}%" if n else "–"
 
 
+FT_CONTACTS = ("fingers in the foam only", "fingers on the object", "gripper body or arm",
+               "nothing")  # fmt: skip
+"""What truly touched at an F/T collision (see `ft_contact_class`), in the report's order."""
+
+
+def ft_contact_class(record: Mapping) -> str | None:
+    """For a trial that ended in an F/T collision, what truly touched when the sensor fired
+    (the ground-truth contacts its record logs, the supervisor's view): a robot part other
+    than the fingers on anything; else the fingers on the object (and maybe the floor); else
+    the fingers in the foam only; else nothing (the motion's own forces). None for another
+    trial."""
+    event = record.get("ft_collision")
+    if record.get("reason") != "ft_collision" or not isinstance(event, Mapping):
+        return None
+    pairs = [str(p).partition("/")[::2] for p in event.get("true_contacts") or []]
+    if any("finger" not in robot for robot, _other in pairs):
+        return FT_CONTACTS[2]
+    if any(other != "floor" for _robot, other in pairs):
+        return FT_CONTACTS[1]
+    return FT_CONTACTS[0] if pairs else FT_CONTACTS[3]
+
+
+def _ft_counts(records: Sequence[Mapping]) -> Counter:
+    return Counter(k for r in records if (k := ft_contact_class(r)) is not None)
+
+
+def _ft_section(runs) -> list[str]:
+    """The table of what truly touched at the F/T collisions, per row."""
+    body = []
+    for obj, by in runs.items():
+        for row, rd in by.items():
+            c = _ft_counts(rd.records)
+            n = sum(c.values())
+            if n:
+                body.append([obj, report.ROW_TITLES[row], str(n),
+                             *(f"{c[k]} ({_pct(c[k], n)})" for k in FT_CONTACTS)])  # fmt: skip
+    if not body:
+        return []
+    L = ["What truly touched when the F/T sensor stopped a motion (E_r `ft_collision`; the "
+         "ground-truth contacts its record logs):", ""]  # fmt: skip
+    L += _table_md(["object", "row", "F/T collisions", *FT_CONTACTS], body)
+    L.append("")
+    return L
+
+
 def _reasons_text(reasons: Mapping[str, int], limit: int = 4) -> str:
     total = sum(reasons.values())
     if not total:
@@ -769,6 +814,7 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
                          _reasons_text(report.reasons(recs, "ignored"))])  # fmt: skip
     L += _table_md(["object", "row", "E_r reasons", "E_p reasons", "ignored reasons"], body)
     L.append("")
+    L += _ft_section(runs)
     L += _pose_section(runs, models)
     L += _resting_section(runs, models)
     L += _findings(runs, models)
@@ -983,6 +1029,10 @@ def _overall(runs, models) -> list[str]:
         n = sum(rs.values())
         if n:
             L.append(f"- all rows, {name} ({n} of {len(records)} trials): {_reasons_text(rs, 3)}.")
+    ft = _ft_counts(records)
+    if ft:
+        L.append(f"- all rows, what truly touched at the {sum(ft.values())} F/T collisions: "
+                 f"{_reasons_text(dict(ft))}.")  # fmt: skip
     return L
 
 

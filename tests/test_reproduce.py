@@ -227,6 +227,31 @@ def test_findings_count_the_supervisors_moves():
     assert "no executable grasp 1 (50%)" in text and "out of reach 1 (50%)" in text
 
 
+def test_ft_collisions_are_classed_by_what_truly_touched():
+    def ft(*contacts):
+        return {"outcome": "e_r", "reason": "ft_collision",
+                "ft_collision": {"true_contacts": list(contacts)}}  # fmt: skip
+
+    recs = [
+        ft("finger_left_pad/floor", "finger_right_pad/floor"),
+        ft("finger_left_pad/floor"),
+        ft("finger_left_plate/object_hull_3", "finger_right_pad/floor"),
+        ft("gripper_housing/floor", "finger_left_pad/floor"),
+        ft(),
+        {"outcome": "e_r", "reason": "void_grasp"},
+        {"outcome": "s", "reason": "success"},
+    ]
+    assert [reproduce.ft_contact_class(r) for r in recs] == [
+        "fingers in the foam only", "fingers in the foam only", "fingers on the object",
+        "gripper body or arm", "nothing", None, None,
+    ]  # fmt: skip
+    runs = {"pan": {"initial": reproduce.RunData("pan", "initial", recs, None)}}
+    table = "\n".join(reproduce._ft_section(runs))
+    assert "| pan | initial densities | 5 | 2 (40%) | 1 (20%) | 1 (20%) | 1 (20%) |" in table
+    text = "\n".join(reproduce._findings(runs, {}))
+    assert "what truly touched at the 5 F/T collisions: fingers in the foam only 2 (40%)" in text
+
+
 def test_row_seeds_are_distinct_and_stable():
     seeds = {(o, r): reproduce.row_seed(0, o, r) for o in PAPER_COUNTS for r in MODES}
     assert len(set(seeds.values())) == len(seeds)
