@@ -343,12 +343,9 @@ class Kinematics:
                 return IKSolution(q, ep, er, it, int(i))
         return None
 
-    def _errors(self, target: Pose, q: np.ndarray) -> tuple[float, float]:
-        """Position (m) and rotation (rad) error of fk(q) against target."""
-        return self._errors_rows(target.position, _rotation_rows(target.quaternion), q)
-
     def _errors_rows(self, position, rot: list[list[float]], q: np.ndarray):
-        """`_errors` against a target rotation given as rows (see `_rotation_rows`)."""
+        """Position (m) and rotation (rad) error of fk(q) against the target at `position`
+        with the rotation `rot` (rows, see `_rotation_rows`)."""
         self.data.qpos[self.ids.arm_qpos] = q
         mujoco.mj_kinematics(self.model, self.data)
         s = self.ids.tcp_site
@@ -472,7 +469,8 @@ def _wrap_into(angle: float, lo: float, hi: float) -> list[float]:
 
 
 def _rotation_rows(quaternion) -> list[list[float]]:
-    """The rotation matrix of a unit quaternion (w, x, y, z) as three rows of floats."""
+    """The rotation matrix of a unit quaternion (w, x, y, z) as three rows of floats
+    (se3.quat_to_matrix in plain floats, for the closed-form IK's hot path)."""
     w, x, y, z = (float(v) for v in quaternion)
     return [
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
