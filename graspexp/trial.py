@@ -309,7 +309,7 @@ class GraspTrials:
             return "failed"
         self.estimate, self._seen = est_pose, (left, right, est)
         ctx.tlog.pose(now, "object_estimated", est_pose)
-        ctx.tlog.pose(now, "object_true", self.scene.object_pose())
+        ctx.tlog.pose(now, "object_true", ctx.object_true)
         return "ok"
 
     def _grasp_candidates(self, n: int, rng: np.random.Generator):
