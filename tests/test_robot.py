@@ -271,6 +271,30 @@ def test_top_down_grasp_of_the_pan_handle_lifts_it(robot, pan):
     assert -0.005 < scene.object_pose().position[2] < 0.1
 
 
+def test_pad_contacts_with_the_object_use_the_pads_own_parameters(robot):
+    """The pads' geom priority: a pad-object contact takes the pad's solref, solimp and
+    friction whole (the object's own are softer and less grippy), not a mix of the two."""
+    scene = robot.scene
+    m, d = scene.model, scene.data
+    assert robot.approach(Pose(np.array([0.45, -0.05 + 0.15, 0.019]), ACROSS_Y)).ended == "done"
+    assert robot.close_gripper().ended == "holding"
+    pads = set(scene.ids.pad_geoms.tolist())
+    hull = m.geom("object_hull_0").id
+    assert not np.allclose(m.geom_solref[hull], m.geom_solref[min(pads)])
+    seen = set()
+    for c in d.contact[: d.ncon]:
+        pad = c.geom1 if c.geom1 in pads else c.geom2 if c.geom2 in pads else None
+        if pad is None or not m.geom(int(c.geom1 + c.geom2 - pad)).name.startswith("object_"):
+            continue
+        seen.add(pad)
+        np.testing.assert_allclose(c.solref, m.geom_solref[pad], rtol=1e-12)
+        np.testing.assert_allclose(c.solimp, m.geom_solimp[pad], rtol=1e-12)
+        f = m.geom_friction[pad]
+        np.testing.assert_allclose(c.friction, [f[0], f[0], f[1], f[2], f[2]], rtol=1e-12)
+        assert c.dim == m.geom_condim[pad] == 4
+    assert seen == pads  # both pads touch the handle
+
+
 def test_grasp_in_thin_air_is_void(robot):
     air = Pose(np.array([0.40, 0.15, 0.20]), TOP_DOWN)
     assert robot.approach(air).ended == "done"

@@ -40,9 +40,12 @@
       <joint type="slide" damping="8" armature="0.02" range="0 0.035"/>
       <geom contype="2" conaffinity="1" group="1" material="gripper_grey"/>
     </default>
+    <!-- priority 1: a pad's contact with an object takes the pad's own solref, solimp, friction
+         and condim (the object geoms have priority 0). The floor-finger contacts are explicit
+         pairs (graspexp/scene.py). -->
     <default class="pad">
       <geom type="box" contype="2" conaffinity="1" group="1" condim="4" friction="1.2 0.02 0.0001"
-            material="pad_black" solref="0.004 1" solimp="0.9 0.97 0.001" solmix="100"/>
+            material="pad_black" solref="0.004 1" solimp="0.9 0.97 0.001" priority="1"/>
     </default>
   </default>
 
