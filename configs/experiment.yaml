@@ -23,7 +23,8 @@ density:
 
 planner:
   floor_drop_mm: 30          # the planner's floor lies this far below the foam surface (§5.1)
-  time_limit_s: 0.5
+  max_checks: 50000          # collision checks one RRT-Connect query may make (~0.5 s here)
+  simplify_checks: 5000      # and the simplification of its path (~0.05 s); no clock is read
   resolution: 0.002
 
 perception:

@@ -471,7 +471,9 @@ class PlannerSection(Frozen):
     """The planner's world model and search."""
 
     floor_drop_mm: Annotated[float, Field(ge=0.0, le=200.0)] = 30.0
-    time_limit_s: Annotated[float, Field(gt=0.0)] = 0.5
+    # Budgets in collision checks, not seconds, so that a seed fixes every plan (planner.py).
+    max_checks: Annotated[int, Field(gt=0)] = 50_000
+    simplify_checks: Annotated[int, Field(ge=0)] = 5_000
     resolution: Annotated[float, Field(gt=0.0, le=0.1)] = 0.002
 
 

@@ -83,7 +83,12 @@ class Planner:
     floor_drop: how far below the real floor surface (metres) the planner's floor lies.
     finger_opening: finger joint positions (metres each) held while checking, the gripper open.
     resolution: OMPL's state validity checking resolution (fraction of the space extent).
-    time_limit: seconds for one RRT-Connect query.
+    max_checks: validity checks one RRT-Connect query may make before it gives up.
+    simplify_checks: validity checks the simplification of a found path may make.
+
+    Both budgets count collision checks, never a clock, so a query's answer depends only on
+    its start, goal and seed, not on the machine's load (about 10 µs a check here: 50,000
+    and 5,000 checks stand for the 0.5 s and 0.05 s of wall time they replace).
     """
 
     def __init__(
@@ -96,7 +101,8 @@ class Planner:
         floor_drop: float = 0.03,
         finger_opening: float | None = None,
         resolution: float = 0.002,
-        time_limit: float = 0.5,
+        max_checks: int = 50_000,
+        simplify_checks: int = 5_000,
         simplify: bool = True,
     ) -> None:
         self.model = model
@@ -135,7 +141,8 @@ class Planner:
         if finger_opening is not None:
             self.data.qpos[self._fingers] = finger_opening
         self.resolution = resolution
-        self.time_limit = time_limit
+        self.max_checks = int(max_checks)
+        self.simplify_checks = int(simplify_checks)
         self.simplify = simplify
         self.checks = 0
 
@@ -260,6 +267,11 @@ class Planner:
             res.status, res.path, where, time.perf_counter() - t0, self.checks - checks0
         )
 
+    def _check_budget(self, ob, n: int):
+        """An OMPL termination condition that holds once `n` more validity checks are made."""
+        limit = self.checks + n
+        return ob.PlannerTerminationCondition(lambda: self.checks >= limit)
+
     def _rrt_connect(self, q_start: np.ndarray, q_goal: np.ndarray, seed: int):
         from ompl import base as ob
         from ompl import geometric as og
@@ -294,11 +306,11 @@ class Planner:
         ss.setStartAndGoalStates(start, goal)
         ss.setPlanner(og.RRTConnect(si))
         ss.setup()
-        solved = ss.solve(self.time_limit)
+        solved = ss.solve(self._check_budget(ob, self.max_checks))
         if not (solved and ss.haveExactSolutionPath()):
             return None
         if self.simplify:
-            ss.simplifySolution(0.05)
+            ss.simplifySolution(self._check_budget(ob, self.simplify_checks))
         path = ss.getSolutionPath()
         out = np.array(
             [[path.getState(k)[i] for i in range(n)] for k in range(path.getStateCount())]

@@ -104,7 +104,8 @@ class GraspTrials:
             floor_drop=pc.floor_drop_mm / 1000.0,
             finger_opening=self.platform.gripper.max_opening / 2.0,
             resolution=pc.resolution,
-            time_limit=pc.time_limit_s,
+            max_checks=pc.max_checks,
+            simplify_checks=pc.simplify_checks,
         )
         self._perception = perception
         self._fk_data = mujoco.MjData(self.scene.model)

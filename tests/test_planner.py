@@ -3,6 +3,8 @@
 The links are boxes: MuJoCo's capsule-box test misses a capsule that crosses a box entirely.
 """
 
+import time
+
 import mujoco
 import numpy as np
 import pytest
@@ -114,14 +116,19 @@ def test_lowered_floor_admits_shallow_penetration(model):
     assert model.geom_pos[model.geom("floor").id, 2] == pytest.approx(-0.05)
 
 
-def test_rrt_connect_path_avoids_the_object(model):
-    p = Planner(model, floor_drop=0.0, time_limit=2.0)
-    # A tall post on the arc that joint1 sweeps from -1 to +1 radians.
+def _post_query(p: Planner) -> tuple[np.ndarray, np.ndarray]:
+    """A tall post on the arc that joint1 sweeps from -1 to +1 radians: (start, goal)."""
     p.set_object_pose(Pose(np.array([0.5, 0.0, 0.4]), np.array([1.0, 0, 0, 0])))
     start = FLAT.copy()
     start[0] = -1.0
     goal = FLAT.copy()
     goal[0] = 1.0
+    return start, goal
+
+
+def test_rrt_connect_path_avoids_the_object(model):
+    p = Planner(model, floor_drop=0.0)
+    start, goal = _post_query(p)
     assert p.segment_collision(start, goal) == "object"
     res = p.plan(start, goal, seed=3)
     assert res.ok, res
@@ -155,3 +162,39 @@ def test_goal_outside_limits_is_an_error(model):
     goal[0] = 4.0
     with pytest.raises(PlanningError, match="joint limits"):
         p.plan(FLAT, goal)
+
+
+def test_a_seed_fixes_the_path_whatever_the_machine_load(model, monkeypatch):
+    """The search and the simplification are bounded by collision checks, not by a clock: a
+    planner whose checks are 20 times slower (a loaded machine) returns the same path after
+    the same checks. (This query is easy enough that a clock would rarely cut it; the next
+    test is the one a clock-bounded search fails.)"""
+    p = Planner(model, floor_drop=0.0)
+    start, goal = _post_query(p)
+    first = p.plan(start, goal, seed=5)
+    assert first.ok and first.checks > 100
+    again = p.plan(start, goal, seed=5)
+    np.testing.assert_array_equal(again.path, first.path)
+    assert again.checks == first.checks
+    fast = Planner.collision
+
+    def slow(self, q):
+        t = time.perf_counter()
+        out = fast(self, q)
+        while time.perf_counter() - t < 2e-4:
+            pass
+        return out
+
+    monkeypatch.setattr(Planner, "collision", slow)
+    loaded = p.plan(start, goal, seed=5)
+    np.testing.assert_array_equal(loaded.path, first.path)
+    assert loaded.checks == first.checks
+
+
+def test_a_search_gives_up_after_its_check_budget(model):
+    p = Planner(model, floor_drop=0.0, max_checks=1)
+    start, goal = _post_query(p)
+    assert p.plan(start, goal, seed=5).ok is False
+    res = p.plan(start, goal, seed=5)
+    assert res.status == "no_path" and res.where == "path"
+    assert res.checks < 60  # the goal, the direct segment (~30) and the search's first states
