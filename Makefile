@@ -9,7 +9,7 @@ LATEST := .venv-latest
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup run test test-all test-latest lock bench lint clean
+.PHONY: setup run test test-all test-latest lock golden bench lint clean
 
 setup: $(STAMP)
 
@@ -54,6 +54,11 @@ test-latest:
 	$(LATEST)/bin/python -m pip install --quiet --upgrade -e '.[test]'
 	$(LATEST)/bin/python .ci/drift.py $(LOCK)
 	$(LATEST)/bin/python -m pytest -q -m "not slow" -p no:cacheprovider
+
+# Regenerate the golden trial record of tests/test_records_golden.py, for a change that means to
+# change trials (in a commit of its own that says why).
+golden: $(STAMP)
+	$(BIN)/python tests/test_records_golden.py --update
 
 bench: $(STAMP)
 	$(BIN)/python -m bench $(BENCH)

@@ -183,6 +183,23 @@ def replay_cmd(
         typer.echo(line)
 
 
+@app.command("diff")
+def diff_cmd(
+    first: Path = typer.Argument(..., metavar="A.mcap", help="A run's trials.mcap."),
+    second: Path = typer.Argument(..., metavar="B.mcap", help="Another run's trials.mcap."),
+) -> None:
+    """Whether two logs hold the same trials, message for message (wall-clock fields aside);
+    exit status 1 when they differ."""
+    from graspexp.log_compare import diff_logs
+
+    n, diffs = diff_logs(first, second)
+    for line in diffs:
+        typer.echo(line)
+    typer.echo(f"{n} trials compared: {'identical' if not diffs else 'they differ'}")
+    if diffs:
+        raise typer.Exit(1)
+
+
 @app.command("scene")
 def scene_cmd(
     obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config path."),
