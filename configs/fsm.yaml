@@ -35,14 +35,10 @@ states:
     on: {ok: close, ft_collision: ft_collision, supervisor_collision: supervisor_collision}
   close:
     doc: Close the fingers; a finger gap near zero is a void grasp.
-    on:
-      ok: lift
-      void: void_grasp
-      ft_collision: ft_collision
-      supervisor_collision: supervisor_collision
+    on: {ok: lift, void: void_grasp, ft_collision: ft_collision}
   lift:
     doc: Lift the object; fingers that can close further mean it slipped out.
-    on: {ok: drop, slipped: slipped, supervisor_collision: supervisor_collision}
+    on: {ok: drop, slipped: slipped}
   drop:
     doc: Open the gripper about 0.5 m above the floor; a failed drop is still a success.
     on: {ok: success, failed: success_not_dropped}

@@ -35,17 +35,131 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
 from graspexp.config import CONFIG_DIR, read_yaml
 from graspexp.errors import ConfigError, FSMError
-
-OUTCOMES = ("s", "e_r", "e_p", "ignored")
-"""The paper's outcome classes: success, robot error (E_r), planner error (E_p), not counted."""
+from graspexp.records import OUTCOMES, Outcome
 
 DEFAULT_TABLE = CONFIG_DIR / "fsm.yaml"
 
-_STATE_KEYS = {"on", "doc"}
-_TERMINAL_KEYS = {"outcome", "reason", "restart", "relocate", "doc"}
-_TRANSITION_KEYS = {"to", "restart"}
+
+class _Table(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+
+class TransitionSpec(_Table):
+    """`event: {to: STATE, restart: STATE}`: a transition whose restart overrides the
+    terminal's."""
+
+    to: str
+    restart: str | None = None
+
+
+class StateSpec(_Table):
+    """A non-terminal state: its handler's events and the state each leads to."""
+
+    on: dict[str, str | TransitionSpec] = Field(default_factory=dict)
+    doc: str = ""
+
+    @field_validator("on", mode="before")
+    @classmethod
+    def _event_names(cls, on: Any) -> Any:
+        for event in on if isinstance(on, Mapping) else ():
+            if not isinstance(event, str) or not event:
+                raise ValueError(
+                    f"event {event!r} must be a non-empty string "
+                    "(YAML reads bare yes/no/on/off as booleans: quote them)"
+                )
+        return on
+
+
+class TerminalSpec(_Table):
+    """A terminal: the paper's class, the logged reason (default: its name), the state the
+    next trial starts at (default: `initial`), and whether the supervisor moves the object."""
+
+    outcome: Outcome
+    reason: str | None = None
+    restart: str | None = None
+    relocate: bool = False
+    doc: str = ""
+
+
+class TableSpec(_Table):
+    """A whole table (configs/fsm.yaml): its structure; `StateMachine.from_dict` checks the
+    graph (names, reachability, restarts)."""
+
+    initial: str | None = None
+    states: dict[str, StateSpec] = Field(min_length=1)
+    terminal: dict[str, TerminalSpec | Outcome] = Field(default_factory=dict)
+    doc: str = ""
+
+    @field_validator("states", mode="before")
+    @classmethod
+    def _yaml_states(cls, states: Any) -> Any:
+        """A state given as null has no transitions; YAML 1.1 (PyYAML) reads a bare `on:` key
+        as the boolean true."""
+        if not isinstance(states, Mapping):
+            return states
+        out = {}
+        for name, spec in states.items():
+            spec = {} if spec is None else spec
+            if isinstance(spec, Mapping) and True in spec:
+                spec = {("on" if k is True else k): v for k, v in spec.items()}
+            out[name] = spec
+        return out
+
+
+def _where(loc: tuple) -> str:
+    """A pydantic error location in the table's words: "state 'a', event 'ok'"."""
+    names = {"states": "state", "terminal": "terminal", "on": "event"}
+    parts, i = [], 0
+    while i < len(loc):
+        if loc[i] in names and i + 1 < len(loc):
+            parts.append(f"{names[loc[i]]} {loc[i + 1]!r}")
+            i += 2
+        else:
+            parts.append(str(loc[i]))
+            i += 1
+    return ", ".join(parts)
+
+
+def _spec_at(loc: tuple) -> type[_Table]:
+    """The model that validates the mapping at `loc` (a path of keys into the table)."""
+    if not loc:
+        return TableSpec
+    if loc[0] == "terminal":
+        return TerminalSpec
+    return TransitionSpec if "on" in loc else StateSpec
+
+
+def _table_error(exc: ValidationError, source: str) -> FSMError:
+    """The first of pydantic's errors as one line naming the table, the place and the fault."""
+    branches = {"str", "TerminalSpec", "TransitionSpec", "[key]"}
+    errors = exc.errors()
+    literal = [e for e in errors if e["type"] == "literal_error"]  # a wrong outcome says most
+    first = literal[0] if literal else errors[0]
+    loc = tuple(p for p in first["loc"] if p not in branches and not str(p).startswith("literal["))
+    if first["type"] == "extra_forbidden":
+        parent = loc[:-1]
+        extra = sorted(
+            str(e["loc"][-1])
+            for e in errors
+            if e["type"] == "extra_forbidden"
+            and tuple(p for p in e["loc"][:-1] if p not in branches) == parent
+        )
+        fields = ", ".join(k for k in _spec_at(parent).model_fields if k != "doc")
+        where, what = _where(parent), f"unknown key(s) {extra}; expected {fields}"
+    elif "on" in loc[:-1] and len(loc) == 4:  # an event's target: neither a name nor a mapping
+        where, what = _where(loc), "expected a state name or {to: STATE, restart: STATE}"
+    elif first["type"] == "literal_error":
+        where = _where(loc[:-1] if loc[-1:] == ("outcome",) else loc)
+        what = f"outcome {first['input']!r} is not one of {OUTCOMES}"
+    elif first["type"] in ("dict_type", "model_type"):
+        where, what = _where(loc), f"expected a mapping, got {type(first['input']).__name__}"
+    else:
+        where, what = _where(loc), first["msg"].removeprefix("Value error, ")
+    return FSMError(f"{source}: {where + ': ' if where else ''}{what}")
 
 
 @dataclass(frozen=True)
@@ -136,11 +250,12 @@ class StateMachine:
     def from_dict(cls, data: Mapping[str, Any], source: str = "<fsm table>") -> StateMachine:
         """Validate a table (the YAML's mapping) and build the machine; FSMError naming `source`.
 
-        Rejected: unknown keys, a missing or unknown `initial`, no terminal state, a name that
-        is both a state and a terminal, a transition to an unknown state, a non-terminal state
-        without transitions, a state unreachable from `initial`, a state from which no terminal
-        can be reached, an unknown outcome class, a restart that is not a non-terminal state,
-        and `relocate` with a restart other than `initial`.
+        Rejected (TableSpec): unknown keys, wrong types, an unknown outcome class, non-string
+        event names. Rejected here: a missing or unknown `initial`, no terminal state, a name
+        that is both a state and a terminal, a transition to an unknown state, a non-terminal
+        state without transitions, a state unreachable from `initial`, a state from which no
+        terminal can be reached, a restart that is not a non-terminal state, a restart on a
+        transition to a non-terminal, and `relocate` with a restart other than `initial`.
         """
 
         def fail(msg: str) -> FSMError:
@@ -148,99 +263,49 @@ class StateMachine:
 
         if not isinstance(data, Mapping):
             raise fail(f"expected a mapping, got {type(data).__name__}")
-        extra = set(data) - {"initial", "states", "terminal", "doc"}
-        if extra:
-            raise fail(f"unknown key(s) {sorted(extra)}; expected initial, states, terminal")
-        states = data.get("states")
-        terminals_raw = data.get("terminal")
-        if not isinstance(states, Mapping) or not states:
-            raise fail("'states' must be a non-empty mapping of state name to {on: {...}}")
-        if not terminals_raw:
+        try:
+            table = TableSpec.model_validate(data)
+        except ValidationError as exc:
+            raise _table_error(exc, source) from None
+        states, specs = table.states, table.terminal
+        if not specs:
             raise fail("no terminal state: 'terminal' must name at least one end state")
-        if not isinstance(terminals_raw, Mapping):
-            raise fail("'terminal' must be a mapping of terminal name to {outcome: ...}")
-        both = sorted(set(states) & set(terminals_raw))
+        both = sorted(set(states) & set(specs))
         if both:
             raise fail(f"{both[0]!r} is both a state and a terminal")
-        initial = data.get("initial")
+        initial = table.initial
         if initial is None:
             raise fail("missing 'initial' state")
         if initial not in states:
-            where = "a terminal" if initial in terminals_raw else "not a state"
+            where = "a terminal" if initial in specs else "not a state"
             raise fail(f"initial state {initial!r} is {where}")
-        known = set(states) | set(terminals_raw)
+        known = set(states) | set(specs)
 
         transitions: dict[str, dict[str, str]] = {}
         restarts: dict[tuple[str, str], str] = {}
-        docs: dict[str, str] = {}
-        for name, spec in states.items():
-            if not isinstance(name, str) or not name:
-                raise fail(f"state name {name!r} must be a non-empty string")
-            if spec is None:
-                spec = {}
-            if not isinstance(spec, Mapping):
-                raise fail(f"state {name!r}: expected a mapping with 'on'")
-            if True in spec:  # YAML 1.1 (PyYAML) reads a bare `on:` key as the boolean true
-                spec = {("on" if k is True else k): v for k, v in spec.items()}
-            bad = set(spec) - _STATE_KEYS
-            if bad:
-                raise fail(f"state {name!r}: unknown key(s) {sorted(bad)}; expected on, doc")
-            if "doc" in spec:
-                docs[name] = str(spec["doc"])
-            on = spec.get("on") or {}
-            if not isinstance(on, Mapping):
-                raise fail(f"state {name!r}: 'on' must map event names to states")
-            if not on:
+        for name, state in states.items():
+            if not state.on:
                 raise fail(f"state {name!r} has no transitions and is not terminal")
             transitions[name] = {}
-            for event, target in on.items():
-                if not isinstance(event, str) or not event:
-                    raise fail(
-                        f"state {name!r}: event {event!r} must be a non-empty string "
-                        "(YAML reads bare yes/no/on/off as booleans: quote them)"
-                    )
-                if isinstance(target, Mapping):
-                    bad = set(target) - _TRANSITION_KEYS
-                    if bad or "to" not in target:
-                        raise fail(
-                            f"state {name!r}, event {event!r}: expected a state name or "
-                            "{to: STATE, restart: STATE}"
-                        )
-                    if "restart" in target:
-                        restarts[(name, event)] = target["restart"]
-                    target = target["to"]
-                if not isinstance(target, str) or target not in known:
+            for event, target in state.on.items():
+                if isinstance(target, TransitionSpec):
+                    if target.restart is not None:
+                        restarts[(name, event)] = target.restart
+                    target = target.to
+                if target not in known:
                     raise fail(f"state {name!r}, event {event!r}: unknown state {target!r}")
                 transitions[name][event] = target
 
         terminals: dict[str, Terminal] = {}
-        for name, spec in terminals_raw.items():
-            if not isinstance(name, str) or not name:
-                raise fail(f"terminal name {name!r} must be a non-empty string")
-            if isinstance(spec, str):
-                spec = {"outcome": spec}
-            if not isinstance(spec, Mapping):
-                raise fail(f"terminal {name!r}: expected {{outcome: ...}} or an outcome name")
-            bad = set(spec) - _TERMINAL_KEYS
-            if bad:
-                raise fail(
-                    f"terminal {name!r}: unknown key(s) {sorted(bad)}; "
-                    "expected outcome, reason, restart, relocate, doc"
-                )
-            outcome = spec.get("outcome")
-            if outcome not in OUTCOMES:
-                raise fail(f"terminal {name!r}: outcome {outcome!r} is not one of {OUTCOMES}")
-            relocate = spec.get("relocate", False)
-            if not isinstance(relocate, bool):
-                raise fail(f"terminal {name!r}: relocate must be true or false")
-            restart = spec.get("restart", initial)
-            if relocate and restart != initial:
+        for name, spec in specs.items():
+            spec = TerminalSpec(outcome=spec) if isinstance(spec, str) else spec
+            restart = initial if spec.restart is None else spec.restart
+            if spec.relocate and restart != initial:
                 raise fail(
                     f"terminal {name!r}: relocate needs restart at the initial state {initial!r}"
                 )
-            terminals[name] = Terminal(
-                name, outcome, str(spec.get("reason", name)), restart, relocate
-            )
+            reason = name if spec.reason is None else spec.reason
+            terminals[name] = Terminal(name, spec.outcome, reason, restart, spec.relocate)
 
         for state, event in restarts:
             target = transitions[state][event]
@@ -263,6 +328,7 @@ class StateMachine:
         for name in states:
             if not set(_reachable(name, transitions)) & set(terminals):
                 raise fail(f"state {name!r} cannot reach any terminal state")
+        docs = {name: state.doc for name, state in states.items() if state.doc}
         return cls(initial, transitions, restarts, terminals, source, docs)
 
     # ---------------------------------------------------------------- queries
