@@ -1,9 +1,10 @@
-"""graspexp: learning grasp affordance densities (Detry et al.) in a MuJoCo simulation."""
+"""graspexp: learning grasp affordance densities (Detry et al.) in a MuJoCo simulation.
 
-import os
-
-# Offscreen rendering with software Mesa unless the user chose a backend.
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+Importing graspexp changes nothing in the environment. MuJoCo picks its OpenGL backend from
+MUJOCO_GL when it is first imported, so the entry points choose it before that: the
+`graspexp` command (graspexp/cli.py), the tests (tests/conftest.py), the benches
+(bench/__init__.py) and the Makefile default to offscreen EGL (software Mesa) unless the user
+set a backend.
+"""
 
 __version__ = "0.1.0"

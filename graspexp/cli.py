@@ -1,8 +1,13 @@
 """The `graspexp` command line. Each command parses its options, loads configuration and calls
-one function; GraspexpError becomes one line on stderr and exit status 2."""
+one function; GraspexpError becomes one line on stderr and exit status 2.
+
+Each command imports what it runs when it runs: `main` chooses MuJoCo's OpenGL backend first
+(MUJOCO_GL, read when mujoco is imported), and `graspexp --help` stays instant.
+"""
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -272,7 +277,10 @@ def main() -> None:
     """Console entry point: typed errors become one line and exit status 2.
 
     Typer's standalone mode already prints usage errors in one block with exit status 2.
+    Rendering is offscreen with EGL (software Mesa) unless the user chose a backend.
     """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
     try:
         app()
     except GraspexpError as exc:

@@ -11,16 +11,11 @@ Perception sees only what `StereoCamera.render` returns and the calibration: nev
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-
-import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import cv2
 import mujoco
+import numpy as np
 
 from graspexp.errors import GraspexpError
 
@@ -223,7 +218,13 @@ class StereoCamera:
         model.vis.quality.offsamples = 0
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-        self.renderer = mujoco.Renderer(model, self.height, self.width)
+        try:
+            self.renderer = mujoco.Renderer(model, self.height, self.width)
+        except Exception as exc:  # MuJoCo chose its GL backend from MUJOCO_GL at import
+            raise GraspexpError(
+                f"cannot render offscreen ({exc}); without a display, set MUJOCO_GL=egl before "
+                "mujoco is imported (the graspexp command, the tests and the benches do)"
+            ) from None
         self.option = mujoco.MjvOption()
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
