@@ -6,6 +6,7 @@ Overrides (`--set a.b=value`) are parsed as YAML scalars and applied before vali
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
@@ -205,6 +206,11 @@ class SymmetryConfig(Frozen):
 
     axis: tuple[float, float, float]
     angle_deg: float
+
+    @property
+    def angle(self) -> float:
+        """The rotation angle (rad)."""
+        return math.radians(self.angle_deg)
 
     @field_validator("axis")
     @classmethod
@@ -466,6 +472,16 @@ class DensitySection(Frozen):
     orientation_bandwidth_deg: Annotated[float, Field(gt=0.0, lt=180.0)] = 5.0
     importance_c: Annotated[float, Field(ge=0.0)] | None = None  # None: peak / n (paper §4.4)
 
+    @property
+    def position_bandwidth(self) -> float:
+        """sigma_t (m)."""
+        return self.position_bandwidth_mm / 1000.0
+
+    @property
+    def orientation_bandwidth(self) -> float:
+        """sigma_r (rad)."""
+        return math.radians(self.orientation_bandwidth_deg)
+
 
 class PlannerSection(Frozen):
     """The planner's world model and search."""
@@ -475,6 +491,11 @@ class PlannerSection(Frozen):
     max_checks: Annotated[int, Field(gt=0)] = 50_000
     simplify_checks: Annotated[int, Field(ge=0)] = 5_000
     resolution: Annotated[float, Field(gt=0.0, le=0.1)] = 0.002
+
+    @property
+    def floor_drop(self) -> float:
+        """How far the planner's floor lies below the foam's surface (m)."""
+        return self.floor_drop_mm / 1000.0
 
 
 class PerceptionSection(Frozen):

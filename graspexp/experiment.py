@@ -457,8 +457,8 @@ def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
     bandwidths = {}
     if dens is not None:
         bandwidths = {
-            "position_bandwidth": dens.position_bandwidth_mm / 1000.0,
-            "orientation_bandwidth": float(np.radians(dens.orientation_bandwidth_deg)),
+            "position_bandwidth": dens.position_bandwidth,
+            "orientation_bandwidth": dens.orientation_bandwidth,
         }
     model = load_object(obj)
     scene = build_scene(model, platform)
