@@ -190,7 +190,7 @@ def diff_cmd(
 ) -> None:
     """Whether two logs hold the same trials, message for message (wall-clock fields aside);
     exit status 1 when they differ."""
-    from graspexp.log_compare import diff_logs
+    from graspexp.log.compare import diff_logs
 
     n, diffs = diff_logs(first, second)
     for line in diffs:

@@ -7,7 +7,7 @@ import numpy as np
 from test_log import HEADER, make_trial
 
 from graspexp.log import RunLog
-from graspexp.log_compare import diff_logs, log_trials
+from graspexp.log.compare import diff_logs, log_trials
 
 
 def _write(path, order, *, wall: float = 0.0, change: int | None = None):

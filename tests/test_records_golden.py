@@ -3,7 +3,7 @@
 The workload: `learn pan --seed 2 --workers 2 --successes 2` (20 trials on two simulated robots)
 and `evaluate pan --best-achievable --trials 6` on the empirical density it learns (grasps
 executed, objects lifted and dropped, poses estimated after each drop). Every message of every
-trial but the wall-clock fields (graspexp/log_compare.py) is digested; a refactor must leave
+trial but the wall-clock fields (graspexp/log/compare.py) is digested; a refactor must leave
 every digest as it is.
 
 A change that means to change trials regenerates the record in a commit of its own, and says
@@ -20,7 +20,7 @@ from importlib import metadata
 from pathlib import Path
 
 from graspexp import experiment
-from graspexp.log_compare import log_trials
+from graspexp.log.compare import log_trials
 
 GOLDEN = Path(__file__).parent / "golden" / "records.json"
 SEED = 2

@@ -19,7 +19,8 @@ from typing import Any
 
 import orjson
 
-from graspexp.log import PLAN_TOPIC, TRIAL_TOPIC, read_messages
+from graspexp.log.reader import read_messages
+from graspexp.log.schema import PLAN_TOPIC, TRIAL_TOPIC
 
 #: Per topic, the payload fields that hold wall-clock times (a path of keys each), and those
 #: that hold the log's numbering or run clock (which follow the order trials finish in).
