@@ -8,7 +8,8 @@ import itertools
 import pytest
 
 from graspexp.errors import FSMError
-from graspexp.fsm import OUTCOMES, StateMachine, load_default
+from graspexp.fsm import StateMachine, load_default
+from graspexp.records import OUTCOMES
 
 # A small table with a retry loop, an error path, a per-transition restart override.
 TABLE = {

@@ -13,14 +13,13 @@ from typing import Any
 
 import numpy as np
 
-from graspexp.fsm import OUTCOMES
 from graspexp.log.encoding import to_json_value
+from graspexp.records import MODES, OUTCOMES
 from graspexp.se3 import Pose
 
 FORMAT = "graspexp.log/1"
 PROFILE = "graspexp"
 MAGIC = b"\x89MCAP0\r\n"
-MODES = ("initial", "empirical", "best_achievable")
 TRIAL_GAP_NS = 1_000_000
 """Gap between consecutive trials on the run clock (1 ms of simulated time)."""
 

@@ -54,7 +54,6 @@ from graspexp.log.encoding import (
 from graspexp.log.reader import _Reader, scan
 from graspexp.log.schema import (
     FORMAT,
-    MODES,
     PROFILE,
     RESUME_METADATA,
     RUN_METADATA,
@@ -65,6 +64,7 @@ from graspexp.log.schema import (
     schema_for_topic,
 )
 from graspexp.log.trial_log import TrialLog
+from graspexp.records import MODES
 
 
 class RunLog:
