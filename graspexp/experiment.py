@@ -17,7 +17,6 @@ object lay) is not logged, so a resumed chain starts by dropping the object anew
 
 from __future__ import annotations
 
-import importlib
 import json
 import multiprocessing as mp
 import os
@@ -32,8 +31,15 @@ from typing import Protocol
 import numpy as np
 
 from graspexp import report
+from graspexp.config import DensitySection, PlatformConfig, load_experiment
+from graspexp.density import GraspDensity
 from graspexp.errors import ConfigError, GraspexpError
-from graspexp.log import RunLog, TrialLog
+from graspexp.log import RunLog, TrialLog, scan
+from graspexp.objects import load_object, object_config_path
+from graspexp.scene import build_scene
+from graspexp.se3 import quat_conj, quat_mul, quat_rotate
+from graspexp.trial import make_runner
+from graspexp.vision.perception import Perception
 
 LOG_NAME = "trials.mcap"
 SUMMARY_NAME = "summary.json"
@@ -56,8 +62,9 @@ class RunSpec:
     """Everything a run (and each of its worker processes) needs; picklable.
 
     quota: `successes` successes, or (best-achievable) `trials` counted trials (s + e_r + e_p),
-    giving up after `max_trials` trials of all kinds. `runner` names the factory
-    'module:function' called as factory(spec, worker) -> TrialRunner.
+    giving up after `max_trials` trials of all kinds. `runner` is the factory called as
+    runner(spec, worker) -> TrialRunner in each worker (a module-level function: the spec is
+    pickled to the worker processes); the default is the simulated robot of graspexp/trial.py.
     """
 
     object: str
@@ -70,7 +77,7 @@ class RunSpec:
     successes: int | None = None
     trials: int | None = None
     config: dict = field(default_factory=dict)
-    runner: str = "graspexp.trial:make_runner"
+    runner: Callable[[RunSpec, int], TrialRunner] = make_runner
 
     def __post_init__(self) -> None:
         if self.mode not in report.MODES:
@@ -147,18 +154,13 @@ def _chain_done(spec: RunSpec, w: int, st: ChainState) -> bool:
     )
 
 
-def _load_factory(name: str) -> Callable[[RunSpec, int], TrialRunner]:
-    module, _, func = name.partition(":")
-    return getattr(importlib.import_module(module), func)
-
-
 def _run_chain(spec: RunSpec, w: int, st: ChainState, emit: Callable[[TrialLog, dict], None]):
     """Run worker w's trials until its share of the quota is met."""
     runner = None
     try:
         while not _chain_done(spec, w, st):
             if runner is None:
-                runner = _load_factory(spec.runner)(spec, w)
+                runner = spec.runner(spec, w)
             seed = trial_seed(spec.seed, w, st.trials)
             tlog = TrialLog(trial=0)
             t0 = time.perf_counter()
@@ -408,8 +410,6 @@ def density_path(obj_dir: Path, kind: str) -> Path:
 
 
 def _setup(obj: str, config: Path | None, overrides, seed, workers):
-    from graspexp.config import load_experiment
-    from graspexp.objects import object_config_path
 
     object_config_path(obj)  # an unknown object fails here, before anything is written
     cfg, platform, fsm_path = load_experiment(config, list(overrides))
@@ -423,9 +423,9 @@ def _setup(obj: str, config: Path | None, overrides, seed, workers):
     return cfg, seed, workers, config_dict
 
 
-def _runner(name: str | None) -> dict:
-    """RunSpec's `runner` keyword when a factory is named (else RunSpec's default)."""
-    return {} if name is None else {"runner": name}
+def _runner(factory: Callable[[RunSpec, int], TrialRunner] | None) -> dict:
+    """RunSpec's `runner` keyword when a factory is given (else RunSpec's default)."""
+    return {} if factory is None else {"runner": factory}
 
 
 def _finish(summary: dict, spec: RunSpec, **paths: Path) -> dict:
@@ -443,14 +443,9 @@ def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
     Built from the cameras only: the object's visual model (3-D edge descriptors accumulated
     over views of the object turned in front of the rig) gives grasps across each edge.
     """
-    from graspexp.config import DensitySection, PlatformConfig
-    from graspexp.density import GraspDensity
 
     if path.is_file():
         return GraspDensity.load(path)
-    from graspexp.objects import load_object
-    from graspexp.scene import build_scene
-    from graspexp.vision.perception import Perception
 
     platform = PlatformConfig.model_validate(config["platform"]) if config else None
     dens = DensitySection.model_validate(config["experiment"]["density"]) if config else None
@@ -482,7 +477,6 @@ def symmetric_images(
     may return the frame S F for the object in frame F), so a grasp g that worked in one
     frame is the grasp S^-1 g in the other: the empirical density holds both.
     """
-    from graspexp.se3 import quat_conj, quat_mul, quat_rotate
 
     out_p, out_q = [], []
     for s in symmetries:
@@ -503,14 +497,13 @@ def learn(
     successes: int | None = None,
     overrides=(),
     progress: bool | None = None,
-    runner: str | None = None,
+    runner: Callable[[RunSpec, int], TrialRunner] | None = None,
 ) -> dict:
     """Explore grasps drawn from the initial density until the quota of successes, then build
     the empirical density from the successes with importance weights 1 / (h(x) + C) (eq. 15).
 
-    runner: the TrialRunner factory 'module:function' (default: RunSpec's, the simulated robot).
+    runner: the TrialRunner factory (default: RunSpec's, the simulated robot).
     """
-    from graspexp.density import GraspDensity
 
     cfg, seed, workers, config_dict = _setup(obj, config, overrides, seed, workers)
     root = object_dir(obj, out)
@@ -530,7 +523,6 @@ def learn(
             f"{spec.log_path}: no successful grasp in {summary['trials']} trials: "
             "no empirical density can be built"
         )
-    from graspexp.objects import load_object
 
     positions, quaternions = symmetric_images(
         np.array([g["position"] for g in grasps]),
@@ -558,7 +550,7 @@ def evaluate(
     trials: int | None = None,
     overrides=(),
     progress: bool | None = None,
-    runner: str | None = None,
+    runner: Callable[[RunSpec, int], TrialRunner] | None = None,
 ) -> dict:
     """Grasp with the empirical density: random samples until `successes` successes, or
     (best_achievable) `trials` counted trials of the best reachable grasp (paper §5.2)."""
@@ -607,7 +599,6 @@ def find_logs(paths: list[Path]) -> list[Path]:
 
 def table(paths: list[Path], fmt: str = "markdown") -> str:
     """The Figure 15 table computed from the logs under `paths`, beside the paper's."""
-    from graspexp.log import scan
 
     if fmt not in ("markdown", "csv", "json"):
         raise GraspexpError(f"--format {fmt!r}: expected markdown, csv or json")

@@ -9,6 +9,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import fake_runner
 import pytest
 
 from graspexp import experiment
@@ -21,7 +22,7 @@ HERE = Path(__file__).parent
 
 def spec(tmp_path, **kw):
     args = dict(object="pan", mode="initial", run_dir=tmp_path / "run", density_path=None, seed=7,
-                workers=1, max_trials=500, successes=6, runner="fake_runner:make")  # fmt: skip
+                workers=1, max_trials=500, successes=6, runner=fake_runner.make)  # fmt: skip
     args.update(kw)
     return RunSpec(**args)
 
@@ -77,11 +78,11 @@ def test_existing_log_needs_resume_and_bad_quotas_are_refused(tmp_path):
 def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
     run_dir = tmp_path / "run"
     code = (
-        "from pathlib import Path; from graspexp import experiment; "
+        "from pathlib import Path; from graspexp import experiment; import fake_runner; "
         "experiment.run(experiment.RunSpec(object='pan', mode='initial', "
         f"run_dir=Path({str(run_dir)!r}), density_path=None, seed=3, workers=2, "
         "max_trials=600, successes=60, "
-        "runner='fake_runner:make'), progress=False)"
+        "runner=fake_runner.make), progress=False)"
     )
     env = {**os.environ, "PYTHONPATH": f"{HERE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
            "FAKE_RUNNER_DELAY": "0.03"}  # fmt: skip
@@ -98,7 +99,7 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
     assert 10 <= len(before) and sum(r["outcome"] == "s" for r in before) < 60
 
     s = RunSpec(object="pan", mode="initial", run_dir=run_dir, density_path=None, seed=3,
-                workers=2, max_trials=600, successes=60, runner="fake_runner:make")  # fmt: skip
+                workers=2, max_trials=600, successes=60, runner=fake_runner.make)  # fmt: skip
     summary = experiment.run(s, resume=True, progress=False)
     after = read_trials(log)
     assert after[: len(before)] == before
