@@ -27,7 +27,8 @@ c_i^+- = (mu_i / s, +-sqrt(k) q_i),
     B = (2 pi s^2)^(-3/2) C4(k) exp(k) / 2.
 
 `evaluate` therefore sums B w_i exp(-D^2/2) over the 2n signed centres within a radius r of z,
-found with a k-d tree (see `GraspDensity.cutoff_radius` for the choice of r and its error bound).
+found with a k-d tree (`graspexp.gaussian_sum`; see `GraspDensity.cutoff_radius` for the choice
+of r and its error bound). C4, k and the sampler of Theta are in `graspexp.von_mises_fisher`.
 """
 
 from __future__ import annotations
@@ -38,19 +39,20 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
-from scipy.special import ive, logsumexp
 
 from graspexp.errors import DensityError
+from graspexp.gaussian_sum import GaussianSum, cutoff_for
+from graspexp.von_mises_fisher import (
+    kappa_from_bandwidth,
+    log_orientation_normalizer,
+    sample_von_mises_fisher_s3,
+)
 
 __all__ = [
     "CUTOFF_RELATIVE_ERROR",
     "FORMAT",
     "FORMAT_VERSION",
     "GraspDensity",
-    "kappa_from_bandwidth",
-    "log_orientation_normalizer",
-    "sample_von_mises_fisher_s3",
 ]
 
 FORMAT = "graspexp.GraspDensity"
@@ -59,80 +61,7 @@ CUTOFF_RELATIVE_ERROR = 1e-3
 """Bound on |evaluate - exact sum|, as a fraction of (a lower bound of) the density's peak."""
 
 _KNN_FALLBACK = 16
-_KNN_LEVELS = (16, 128)  # k of the bounded nearest-neighbour passes of _GaussianSum
-_MAX_PAIRS = 4_000_000
 _MIN_QUAT_NORM = 1e-9
-
-
-def kappa_from_bandwidth(orientation_bandwidth: float) -> float:
-    """von Mises-Fisher concentration k = 1 / (1 - cos(bandwidth / 2)), bandwidth in radians.
-
-    1 - cos(a/2) is computed as 2 sin^2(a/4), which keeps its precision for small angles.
-    """
-    return 1.0 / (2.0 * math.sin(orientation_bandwidth / 4.0) ** 2)
-
-
-def log_orientation_normalizer(kappa: float) -> float:
-    """log C4(k) = log(k / (4 pi^2 I1(k))), computed with the scaled Bessel function
-    ive(1, k) = I1(k) exp(-k), so it stays finite for any k > 0."""
-    return math.log(kappa) - math.log(4.0 * math.pi**2) - math.log(ive(1, kappa)) - kappa
-
-
-def sample_von_mises_fisher_s3(
-    mu: np.ndarray, kappa: float, rng: np.random.Generator, *, random_sign: bool = False
-) -> np.ndarray:
-    """Samples (n, 4) of the von Mises-Fisher distribution on S^3, one around each row of mu.
-
-    mu (n, 4): unit mean directions (quaternions, (w, x, y, z)); kappa > 0: concentration.
-    Wood's (1994) rejection sampler for the component t = mu.x, with dimension m = 4:
-    b = 3 / (2k + sqrt(4k^2 + 9)), x0 = (1 - b)/(1 + b), c = k x0 + 3 log(1 - x0^2);
-    draw Z ~ Beta(3/2, 3/2), U ~ U(0, 1), t = (1 - (1 + b)Z) / (1 - (1 - b)Z), and accept when
-    k t + 3 log(1 - x0 t) - c >= log U. The rest of x is sqrt(1 - t^2) times a uniform unit vector
-    orthogonal to mu: drawn around the identity quaternion (1, 0, 0, 0) and carried onto mu by
-    left multiplication with mu, an isometry of R^4 that maps 1 to mu (so mu.(mu x) = x_w).
-    1 - t, 1 + t and 1 - x0 t are formed as exact ratios, so a large k loses no precision.
-    With random_sign, each sample is negated with probability 1/2: a draw from the antipodal
-    pair Theta of eq. 3 instead of from one von Mises-Fisher distribution.
-    """
-    mu = np.asarray(mu, dtype=float)
-    n = mu.shape[0]
-    b = 3.0 / (2.0 * kappa + math.sqrt(4.0 * kappa * kappa + 9.0))
-    x0 = (1.0 - b) / (1.0 + b)
-    c = kappa * x0 + 3.0 * (math.log(4.0 * b) - 2.0 * math.log1p(b))
-    t = np.empty(n)
-    sin_t = np.empty(n)
-    filled = 0
-    while filled < n:
-        todo = n - filled
-        m = int(todo * 1.1) + 16
-        z = rng.beta(1.5, 1.5, m)
-        log_u = np.log(rng.random(m))
-        denom = 1.0 - (1.0 - b) * z
-        tt = (1.0 - (1.0 + b) * z) / denom
-        log_1m_x0t = math.log(2.0 * b) - math.log1p(b) - np.log(denom)
-        ok = np.flatnonzero(kappa * tt + 3.0 * log_1m_x0t - c >= log_u)[:todo]
-        t[filled : filled + ok.size] = tt[ok]
-        sin_t[filled : filled + ok.size] = 2.0 * np.sqrt(b * z[ok] * (1.0 - z[ok])) / denom[ok]
-        filled += ok.size
-    if random_sign:
-        sign = np.where(rng.random(n) < 0.5, -1.0, 1.0)
-        t *= sign
-        sin_t *= sign
-    vz = rng.uniform(-1.0, 1.0, n)
-    phi = rng.uniform(0.0, 2.0 * math.pi, n)
-    rho = np.sqrt(1.0 - vz * vz)
-    rho *= sin_t
-    vx = rho * np.cos(phi)
-    vy = rho * np.sin(phi)
-    vz *= sin_t
-    # mu (x) (t, vx, vy, vz), the Hamilton product written out.
-    aw, ax, ay, az = mu[:, 0], mu[:, 1], mu[:, 2], mu[:, 3]
-    out = np.empty((n, 4))
-    out[:, 0] = aw * t - ax * vx - ay * vy - az * vz
-    out[:, 1] = aw * vx + ax * t + ay * vz - az * vy
-    out[:, 2] = aw * vy - ax * vz + ay * t + az * vx
-    out[:, 3] = aw * vz + ax * vy - ay * vx + az * t
-    return out
 
 
 def _as_float_array(value, name: str) -> np.ndarray:
@@ -174,68 +103,6 @@ def _check_bandwidths(position_bandwidth, orientation_bandwidth) -> tuple[float,
             f"orientation_bandwidth must be an angle in radians in (0, pi], got {a!r}"
         )
     return s, a
-
-
-class _GaussianSum:
-    """S(z) = sum_j w_j exp(-|z - c_j|^2 / 2) over centres c_j (N, dim), by a k-d tree."""
-
-    def __init__(self, centres: np.ndarray, weights: np.ndarray):
-        self.weights = weights
-        self.tree = cKDTree(centres, leafsize=8)
-
-    def truncated(self, z: np.ndarray, radius: float) -> np.ndarray:
-        """sum over the centres within `radius` of each row of z (m, dim) -> (m,).
-
-        k-nearest searches bounded by `radius`, first with k = 16 (the cheap common case), then
-        with k = 128 for the queries whose 16th neighbour is still within reach; queries whose
-        128th is too are redone with a dual-tree search of all centres within `radius`. Every
-        centre within `radius` is counted exactly once.
-        """
-        out = np.empty(z.shape[0])
-        rows = np.arange(z.shape[0])
-        for k in _KNN_LEVELS:
-            if rows.size == 0:
-                return out
-            rows = self._nearest_sum(z, rows, min(k, self.tree.n), radius, out)
-        chunk = max(256, _MAX_PAIRS // self.tree.n)
-        for a in range(0, rows.size, chunk):
-            sel = rows[a : a + chunk]
-            qtree = cKDTree(z[sel], leafsize=32, balanced_tree=False, compact_nodes=False)
-            pairs = qtree.sparse_distance_matrix(self.tree, radius, output_type="ndarray")
-            terms = self.weights[pairs["j"]] * np.exp(-0.5 * pairs["v"] ** 2)
-            out[sel] = np.bincount(pairs["i"], terms, minlength=sel.size)
-        return out
-
-    def _nearest_sum(self, z, rows, k: int, radius: float, out: np.ndarray) -> np.ndarray:
-        """out[rows] = the sum over the (at most k) nearest centres within `radius`; returns
-        the rows whose k-th neighbour is within `radius` (there may be more: not done)."""
-        crowded = []
-        chunk = _MAX_PAIRS // k
-        for a in range(0, rows.size, chunk):
-            sel = rows[a : a + chunk]
-            dist, idx = self.tree.query(z[sel], k=k, distance_upper_bound=radius)
-            dist = dist.reshape(sel.size, k)
-            hit = np.flatnonzero(dist < np.inf)  # misses come back as (inf, n)
-            d_hit = dist.ravel()[hit]
-            terms = self.weights[idx.ravel()[hit]] * np.exp(-0.5 * d_hit * d_hit)
-            out[sel] = np.bincount(hit // k, terms, minlength=sel.size)
-            if k < self.tree.n:
-                crowded.append(sel[dist[:, -1] < np.inf])
-        return np.concatenate(crowded) if crowded else np.empty(0, dtype=int)
-
-    def log_nearest(self, z: np.ndarray, k: int) -> np.ndarray:
-        """log of the sum over the k nearest centres of each row of z (m, dim) -> (m,)."""
-        k = min(k, self.tree.n)
-        dist, idx = self.tree.query(z, k=k)
-        dist = dist.reshape(z.shape[0], k)
-        idx = idx.reshape(z.shape[0], k)
-        return logsumexp(-0.5 * dist**2, b=self.weights[idx], axis=1)
-
-
-def _cutoff_for(log_amplitude: float, total_weight: float, log_tolerance: float) -> float:
-    """Smallest r with amplitude * total_weight * exp(-r^2/2) <= tolerance (r >= 0)."""
-    r2 = 2.0 * (log_amplitude + math.log(total_weight) - log_tolerance)
-    return math.sqrt(max(r2, 0.0))
 
 
 class GraspDensity:
@@ -298,10 +165,10 @@ class GraspDensity:
             + self._kappa
             - math.log(2.0)
         )
-        self._kernel_sum: _GaussianSum | None = None
+        self._kernel_sum: GaussianSum | None = None
         self._cutoff: float | None = None
         self._peak_lower: float | None = None
-        self._marginal_sum: _GaussianSum | None = None
+        self._marginal_sum: GaussianSum | None = None
         self._marginal_cutoff: float | None = None
         self._cumulative = np.cumsum(w)  # sampling's inverse CDF
 
@@ -367,11 +234,11 @@ class GraspDensity:
         keep = np.flatnonzero(self._weights > 0.0)
         p, q, w = self._positions[keep], self._quaternions[keep], self._weights[keep]
         centres = np.vstack([self._scaled(p, q), self._scaled(p, -q)])
-        kernel_sum = _GaussianSum(centres, np.concatenate([w, w]))
+        kernel_sum = GaussianSum(centres, np.concatenate([w, w]))
         # A first radius from the trivial bound peak >= w_max B, then the final one from the
         # (truncated, hence still lower-bound) values of d at the particles.
         log_tol0 = math.log(CUTOFF_RELATIVE_ERROR * w.max()) + self._log_b
-        r0 = _cutoff_for(self._log_b, 2.0, log_tol0)
+        r0 = cutoff_for(self._log_b, 2.0, log_tol0)
         at_particles = kernel_sum.truncated(self._scaled(p, q), r0)
         peak_lower = math.exp(self._log_b) * float(at_particles.max())
         self._peak_lower = peak_lower
@@ -392,7 +259,7 @@ class GraspDensity:
             r2 = 2.0 * (log_b - math.log(tolerance - far))
             if r2 <= 2.0 * k:
                 return math.sqrt(max(r2, 0.0))
-        return _cutoff_for(log_b, 2.0, math.log(tolerance))
+        return cutoff_for(log_b, 2.0, math.log(tolerance))
 
     @property
     def cutoff_radius(self) -> float:
@@ -501,10 +368,10 @@ class GraspDensity:
             keep = np.flatnonzero(self._weights > 0.0)
             centres = self._positions[keep] / self._s
             w = self._weights[keep]
-            msum = _GaussianSum(centres, w)
-            r0 = _cutoff_for(0.0, 1.0, math.log(CUTOFF_RELATIVE_ERROR * w.max()))
+            msum = GaussianSum(centres, w)
+            r0 = cutoff_for(0.0, 1.0, math.log(CUTOFF_RELATIVE_ERROR * w.max()))
             peak = float(msum.truncated(centres, r0).max())
-            self._marginal_cutoff = _cutoff_for(0.0, 1.0, math.log(CUTOFF_RELATIVE_ERROR * peak))
+            self._marginal_cutoff = cutoff_for(0.0, 1.0, math.log(CUTOFF_RELATIVE_ERROR * peak))
             self._marginal_sum = msum
         sums = self._marginal_sum.truncated(p / self._s, self._marginal_cutoff)
         return self._shaped(math.exp(log_a) * sums, shape)
