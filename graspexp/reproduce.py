@@ -918,7 +918,7 @@ def _axis_text(v: np.ndarray) -> str:
 
 
 def _stable(obj: str, models: dict) -> list:
-    from graspexp.objects import stable_poses
+    from graspexp.stable_poses import stable_poses
 
     key = ("stable", obj)
     if key not in models:

@@ -26,6 +26,15 @@ def pan():
     return load_object("pan")
 
 
+@pytest.fixture(scope="session")
+def shipped():
+    """The paper's three objects by name (pan, knife, basket), loaded from their committed
+    caches (frozen: shared)."""
+    from graspexp.objects import load_object
+
+    return {name: load_object(name) for name in ("pan", "knife", "basket")}
+
+
 # Hypothesis's per-example deadline is a timing assertion: on a shared, noisy machine it fails
 # tests for reasons that are not the code's. Examples keep their count; only the clock goes.
 from hypothesis import settings  # noqa: E402

@@ -181,7 +181,7 @@ def test_pose_errors_are_symmetry_invariant():
 def test_trials_are_classed_by_the_resting_pose_they_found(pan):
     """A true pose is one of the object's stable poses turned about the vertical and moved:
     it is classed as that stable pose; a record without a true pose is -1."""
-    from graspexp.objects import stable_poses
+    from graspexp.stable_poses import stable_poses
 
     stable = stable_poses(pan)
     assert len(stable) >= 2

@@ -78,7 +78,7 @@ class Perception:
     def estimator(self) -> PoseEstimator:
         """The pose estimator; its view-aware model is loaded (or acquired) on first use."""
         if self._estimator is None:
-            from graspexp.objects import stable_poses
+            from graspexp.stable_poses import stable_poses
 
             vm: ViewModel = view_model(
                 self.obj,

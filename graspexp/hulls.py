@@ -1,0 +1,135 @@
+"""Convex decomposition of object meshes (coacd) into the pieces MuJoCo collides, and its cache.
+
+The pieces are closed convex hulls in the mesh's frame (the object frame), in metres, each of
+at most `CoacdConfig.max_vertices` vertices. coacd takes seconds, so they are cached under
+assets/objects/hulls/<name>-<key>.npz, the key (`hull_cache_key`) a hash of the mesh
+(vertices and faces) and of every coacd parameter: changing either recomputes, nothing else
+does. The caches of the shipped objects are committed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull
+
+from graspexp.asset_cache import atomic_savez
+from graspexp.config import CoacdConfig
+from graspexp.errors import MeshError
+
+__all__ = ["convex_decomposition", "hull_cache_key"]
+
+MIN_HULL_VOLUME = 1e-10  # m^3: coacd pieces smaller than this are dropped
+HULL_CACHE_VERSION = 1  # bump when the hull post-processing changes
+
+
+def hull_cache_key(mesh: trimesh.Trimesh, params: CoacdConfig) -> str:
+    """Hex digest (16 chars) over the mesh's vertices and faces and every coacd parameter."""
+    h = hashlib.sha256(f"graspexp-hulls-{HULL_CACHE_VERSION}".encode())
+    h.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
+    h.update(json.dumps(params.model_dump(), sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def convex_decomposition(
+    mesh: trimesh.Trimesh, params: CoacdConfig, *, name: str, cache_dir: str | Path
+) -> tuple[trimesh.Trimesh, ...]:
+    """Convex pieces covering `mesh` (same frame), read from `cache_dir` or computed by coacd.
+
+    The cache file is `<name>-<hull_cache_key>.npz`; any file with that key is reused,
+    whatever its name. Each piece is a closed convex hull of at most `params.max_vertices`
+    vertices.
+    """
+    cache_dir = Path(cache_dir)
+    key = hull_cache_key(mesh, params)
+    for file in sorted(cache_dir.glob(f"*-{key}.npz")):
+        try:
+            return _read_hulls(file)
+        except (OSError, KeyError, ValueError) as exc:
+            warnings.warn(f"{file}: unreadable hull cache ({exc}); recomputing", stacklevel=2)
+    hulls = _run_coacd(mesh, params, name)
+    vertices = [np.asarray(h.vertices, dtype=np.float64) for h in hulls]
+    faces = [np.asarray(h.faces, dtype=np.int64) for h in hulls]
+    atomic_savez(
+        cache_dir / f"{name}-{key}.npz",
+        vertices=np.concatenate(vertices),
+        faces=np.concatenate(faces),
+        vertex_counts=np.array([len(v) for v in vertices]),
+        face_counts=np.array([len(f) for f in faces]),
+        params=np.array(json.dumps(params.model_dump(), sort_keys=True)),
+    )
+    return hulls
+
+
+def _read_hulls(file: Path) -> tuple[trimesh.Trimesh, ...]:
+    with np.load(file) as data:
+        v_split = np.cumsum(data["vertex_counts"])[:-1]
+        f_split = np.cumsum(data["face_counts"])[:-1]
+        vs = np.split(data["vertices"], v_split)
+        fs = np.split(data["faces"], f_split)
+    if not vs or any(len(v) < 4 or len(f) < 4 for v, f in zip(vs, fs, strict=True)):
+        raise ValueError("empty or degenerate hull")
+    return tuple(trimesh.Trimesh(v, f, process=False) for v, f in zip(vs, fs, strict=True))
+
+
+def _run_coacd(
+    mesh: trimesh.Trimesh, params: CoacdConfig, name: str
+) -> tuple[trimesh.Trimesh, ...]:
+    import coacd  # imported only when the hull cache misses
+
+    coacd.set_log_level("error")
+    options = params.model_dump()
+    max_vertices = options.pop("max_vertices")
+    # coacd's own `decimate` flattens thin pieces (a pan's bottom); _reduce_hull does it safely.
+    parts = coacd.run_coacd(
+        coacd.Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32)),
+        decimate=False,
+        **options,
+    )
+    hulls = []
+    for vertices, _faces in parts:
+        if len(vertices) < 4:
+            continue
+        try:
+            hull = trimesh.convex.convex_hull(np.asarray(vertices, float))
+        except Exception:  # qhull: flat or degenerate piece
+            continue
+        if hull.volume < MIN_HULL_VOLUME:
+            continue
+        hulls.append(_reduce_hull(hull, max_vertices))
+    if not hulls:
+        raise MeshError(f"{name}: the convex decomposition gave no solid piece")
+    return tuple(hulls)
+
+
+def _reduce_hull(hull: trimesh.Trimesh, max_vertices: int) -> trimesh.Trimesh:
+    """A convex polytope of at most `max_vertices` vertices that contains `hull`.
+
+    Keeps a farthest-point subset of the vertices, then scales the subset's hull about its
+    mean c by the least factor s >= 1 that puts every original vertex v inside: s is the
+    largest gauge max_i n_i·(v - c) / e_i, with face planes n_i·(x - c) = e_i of the
+    subset's hull. Cheap, and it only inflates (by a few per cent for a disk halved from
+    128 to 64 vertices); a curved part that matters gets a larger `max_vertices` instead.
+    """
+    v = np.asarray(hull.vertices, dtype=float)
+    if len(v) <= max_vertices:
+        return hull
+    centre = v.mean(axis=0)
+    pick = [int(np.argmax(np.linalg.norm(v - centre, axis=1)))]
+    dist = np.linalg.norm(v - v[pick[0]], axis=1)
+    while len(pick) < max_vertices:
+        k = int(np.argmax(dist))
+        pick.append(k)
+        dist = np.minimum(dist, np.linalg.norm(v - v[k], axis=1))
+    sub = v[pick]
+    inside = sub.mean(axis=0)
+    eq = ConvexHull(sub).equations  # n·x + b <= 0 inside
+    n, e = eq[:, :3], -eq[:, 3] - eq[:, :3] @ inside
+    scale = max(1.0, float((((v - inside) @ n.T) / e).max()) * (1.0 + 1e-9))
+    return trimesh.convex.convex_hull(inside + scale * (sub - inside))
