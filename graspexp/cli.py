@@ -161,7 +161,7 @@ def report_cmd(
     folder: Path = typer.Argument(..., metavar="DIR", help="A `graspexp reproduce` folder."),
 ) -> None:
     """Regenerate report.md, the tables and the figures of DIR from its logs."""
-    from graspexp.reproduce import write_report
+    from graspexp.report_md import write_report
 
     typer.echo(f"report: {write_report(folder)}")
 

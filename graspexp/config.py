@@ -525,3 +525,56 @@ def load_experiment(
     if not fsm_path.is_file():
         raise ConfigError(f"{path}: fsm: {cfg.fsm!r} not found")
     return cfg, load_platform(platform_path, theirs), fsm_path
+
+
+# --------------------------------------------------------------------------- reproduce
+
+REPRODUCE_CONFIG = CONFIG_DIR / "reproduce.yaml"
+
+PositiveInt = Annotated[int, Field(ge=1)]
+
+
+class RowQuotas(Frozen):
+    """Figure 15's quotas for one object."""
+
+    initial_successes: PositiveInt
+    empirical_successes: PositiveInt
+    best_achievable_trials: PositiveInt
+
+    def of(self, row: str) -> tuple[str, int]:
+        """('successes' or 'trials', quota) of a row."""
+        if row == "initial":
+            return "successes", self.initial_successes
+        if row == "empirical":
+            return "successes", self.empirical_successes
+        return "trials", self.best_achievable_trials
+
+
+class Profile(Frozen):
+    """A set of quotas and the experiment overrides that go with them."""
+
+    quotas: dict[str, RowQuotas]
+    overrides: tuple[str, ...] = ()
+
+
+class ReproduceConfig(Frozen):
+    """configs/reproduce.yaml."""
+
+    experiment: str = "experiment.yaml"
+    objects: tuple[str, ...] = ("pan", "knife", "basket")
+    seed: int = 0
+    workers: Annotated[int, Field(ge=1, le=64)] = 2
+    profiles: dict[str, Profile]
+
+
+def load_reproduce(path: str | Path | None = None) -> tuple[ReproduceConfig, Path]:
+    """The reproduce config and the experiment config it names (resolved next to it)."""
+    path = Path(path) if path else REPRODUCE_CONFIG
+    cfg = load(ReproduceConfig, path)
+    for name in ("full", "quick"):
+        if name not in cfg.profiles:
+            raise ConfigError(f"{path}: profiles: a {name!r} profile is needed")
+    exp = (path.parent / cfg.experiment).resolve()
+    if not exp.is_file():
+        raise ConfigError(f"{path}: experiment: {cfg.experiment!r} not found")
+    return cfg, exp

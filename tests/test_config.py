@@ -1,10 +1,12 @@
-"""Config loading: errors name the file and the key; overrides parse as YAML."""
+"""Config loading: errors name the file and the key; overrides parse as YAML; the reproduce
+config holds Figure 15's quotas."""
 
 import pytest
 from pydantic import ValidationError
 
 from graspexp import config
 from graspexp.errors import ConfigError
+from graspexp.report import PAPER_COUNTS
 
 
 class Inner(config.Frozen):
@@ -61,3 +63,25 @@ def test_override_values_are_yaml():
     assert config.parse_override("a=true") == (["a"], True)
     assert config.parse_override("a=0.001") == (["a"], 0.001)
     assert config.parse_override("a=pan") == (["a"], "pan")
+
+
+def test_reproduce_config_quotas_are_figure_15s():
+    cfg, exp = config.load_reproduce()
+    full = cfg.profiles["full"].quotas
+    got = {o: (q.initial_successes, q.empirical_successes, q.best_achievable_trials)
+           for o, q in full.items()}  # fmt: skip
+    assert got == {"pan": (200, 100, 138), "knife": (100, 100, 223), "basket": (151, 100, 112)}
+    # the best-achievable quotas are the paper's counted trials
+    for o, (_, _, b) in got.items():
+        assert b == sum(PAPER_COUNTS[o]["best_achievable"])
+        assert got[o][0] == PAPER_COUNTS[o]["initial"][0]
+    quick = cfg.profiles["quick"].quotas
+    assert set(quick) == set(full) and all(q.initial_successes <= 5 for q in quick.values())
+    assert exp.is_file()
+
+
+def test_a_bad_reproduce_config_is_a_one_line_error(tmp_path):
+    bad = tmp_path / "r.yaml"
+    bad.write_text("profiles: {full: {quotas: {pan: {initial_successes: 0}}}}\n")
+    with pytest.raises(ConfigError, match=r"r\.yaml"):
+        config.load_reproduce(bad)

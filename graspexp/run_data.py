@@ -1,0 +1,71 @@
+"""The runs of a `graspexp reproduce` folder, read back from its files for the report.
+
+A reproduce folder holds `<object>/<row>/trials.mcap` and `summary.json` per run (rows:
+report.MODES) and the protocol's manifest, reproduce.json (written by graspexp.reproduce).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from graspexp import experiment, report
+from graspexp.errors import GraspexpError
+from graspexp.log import scan
+from graspexp.report import MODES, Counts
+
+MANIFEST = "reproduce.json"
+"""The protocol's record in a reproduce folder (written by graspexp.reproduce)."""
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One run as the report sees it: the log's records and the run's summary.json."""
+
+    object: str
+    row: str
+    records: list[dict]
+    summary: dict | None
+
+    @property
+    def counts(self) -> Counts:
+        return Counts.of(self.records)
+
+
+Runs = Mapping[str, Mapping[str, RunData]]
+"""{object: {row: RunData}}, as `collect` returns them."""
+
+
+def collect(out: str | Path) -> dict[str, dict[str, RunData]]:
+    """The runs under `out`: {object: {row: RunData}}, objects in the paper's order first."""
+    out = Path(out)
+    if not out.is_dir():
+        raise GraspexpError(f"{out}: no such folder")
+    found: dict[str, dict[str, RunData]] = {}
+    for obj_dir in sorted(p for p in out.iterdir() if p.is_dir()):
+        for row in MODES:
+            log = obj_dir / row / experiment.LOG_NAME
+            if not log.is_file():
+                continue
+            s = scan(log)
+            if s.header is None:
+                raise GraspexpError(f"{log}: the log has no run header")
+            if s.header.get("mode") != row:
+                raise GraspexpError(f"{log}: a {s.header.get('mode')!r} run in the {row}/ folder")
+            obj = str(s.header["object"])
+            summary_path = obj_dir / row / experiment.SUMMARY_NAME
+            summary = json.loads(summary_path.read_text()) if summary_path.is_file() else None
+            found.setdefault(obj, {})[row] = RunData(obj, row, s.trials, summary)
+    if not found:
+        raise GraspexpError(f"{out}: no run logs (OBJECT/{{{','.join(MODES)}}}/trials.mcap)")
+    known = list(report.PAPER_COUNTS)
+    order = sorted(found, key=lambda o: (known.index(o) if o in known else len(known), o))
+    return {o: found[o] for o in order}
+
+
+def read_manifest(out: str | Path) -> dict | None:
+    """The folder's manifest (reproduce.json), None when it has none."""
+    path = Path(out) / MANIFEST
+    return json.loads(path.read_text()) if path.is_file() else None

@@ -1,0 +1,68 @@
+"""The sections of report.md on hand-made records: rates against the paper's, the findings,
+the F/T collisions; and the report of a folder without runs."""
+
+import pytest
+
+from graspexp import report_md
+from graspexp.errors import GraspexpError
+from graspexp.run_data import RunData
+
+
+def test_rates_outside_their_interval_are_named_against_the_papers():
+    def run(s, e_r, e_p, row="initial"):
+        recs = [{"outcome": o} for o, n in (("s", s), ("e_r", e_r), ("e_p", e_p)) for _ in range(n)]
+        return RunData("pan", row, recs, None)
+
+    # The paper's pan initial row: 200 / 2201 (0.091) and 200 / 570 (0.351).
+    same = report_md._rates_against_paper({"pan": {"initial": run(200, 370, 1631)}})
+    assert same == []
+    low = report_md._rates_against_paper({"pan": {"initial": run(20, 370, 1631)}})
+    text = "\n".join(low)
+    assert "r_rp 0.010" in text and "below the paper's 0.091" in text
+    assert "r_r 0.051" in text and "below the paper's 0.351" in text
+    good = {"pan": {"empirical": run(300, 10, 10, "empirical")}}
+    high = "\n".join(report_md._rates_against_paper(good))
+    assert "above the paper's 0.333" in high and "above the paper's 0.538" in high
+
+
+def test_findings_count_the_supervisors_moves():
+    recs = [{"outcome": "e_p", "reason": "planner_collision_floor"} for _ in range(5)]
+    recs[4]["supervisor_moves_object"] = "no executable grasp"
+    moved = {"supervisor_moves_object": "out of reach"}
+    recs.append({"outcome": "ignored", "reason": "no_ik", **moved})
+    runs = {"pan": {"initial": RunData("pan", "initial", recs, None)}}
+    text = "\n".join(report_md._findings_section(runs, {}))
+    assert "the supervisor moved the object 2 times (" in text
+    assert "no executable grasp 1 (50%)" in text and "out of reach 1 (50%)" in text
+
+
+def ft_records():
+    """F/T collisions with the true contacts logged, and two trials of other kinds."""
+
+    def ft(*contacts):
+        return {"outcome": "e_r", "reason": "ft_collision",
+                "ft_collision": {"true_contacts": list(contacts)}}  # fmt: skip
+
+    return [
+        ft("finger_left_pad/floor", "finger_right_pad/floor"),
+        ft("finger_left_pad/floor"),
+        ft("finger_left_plate/object_hull_3", "finger_right_pad/floor"),
+        ft("gripper_housing/floor", "finger_left_pad/floor"),
+        ft(),
+        {"outcome": "e_r", "reason": "void_grasp"},
+        {"outcome": "s", "reason": "success"},
+    ]
+
+
+def test_ft_collisions_are_tabled_and_counted_in_the_findings():
+    recs = ft_records()
+    runs = {"pan": {"initial": RunData("pan", "initial", recs, None)}}
+    table = "\n".join(report_md._ft_section(runs))
+    assert "| pan | initial densities | 5 | 2 (40%) | 1 (20%) | 1 (20%) | 1 (20%) |" in table
+    text = "\n".join(report_md._findings_section(runs, {}))
+    assert "what truly touched at the 5 F/T collisions: fingers in the foam only 2 (40%)" in text
+
+
+def test_report_of_an_empty_folder_is_an_error(tmp_path):
+    with pytest.raises(GraspexpError, match="no run logs"):
+        report_md.write_report(tmp_path)
