@@ -33,6 +33,7 @@ from graspexp.log import (
     TrialLog,
     read_messages,
 )
+from graspexp.replay_converter import AXIS_LENGTH, FT_FIELDS, Converter
 from graspexp.se3 import Pose, axis_angle_to_quat
 
 TRIALS = 150
@@ -99,14 +100,14 @@ def reference(messages: list[LogMessage], rec: rr.RecordingStream) -> None:
                         quaternion=rr.Quaternion(xyzw=[q["x"], q["y"], q["z"], q["w"]]),
                     ),
                 )
-                rec.log(entity, rr.TransformAxes3D(replay_mod.AXIS_LENGTH))
+                rec.log(entity, rr.TransformAxes3D(AXIS_LENGTH))
                 links.append(xyz)
             rec.log("world/robot/skeleton", rr.LineStrips3D([np.array(links)]))
         elif msg.topic == JOINTS_TOPIC:
             for j, v in enumerate(d["positions"]):
                 rec.log(f"joints/joint{j + 1}", rr.Scalars(v))
         elif msg.topic == FT_TOPIC:
-            for name in replay_mod.FT_FIELDS:
+            for name in FT_FIELDS:
                 for axis, v in zip("xyz", d.get(name) or [], strict=False):
                     rec.log(f"ft/{name}/{axis}", rr.Scalars(v))
         elif msg.topic == GRIPPER_TOPIC:
@@ -125,7 +126,7 @@ def reference(messages: list[LogMessage], rec: rr.RecordingStream) -> None:
 
 
 def batched(messages: list[LogMessage], rec: rr.RecordingStream) -> None:
-    conv = replay_mod._Converter(rec, {})
+    conv = Converter(rec, {})
     replay_mod.convert(messages, conv)
     conv.columns.flush()
 
