@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from graspexp.vision.camera import StereoCamera, calibrate_stereo
-from graspexp.vision.edges import Descriptors, extract_descriptors, fit_plane_ransac, floor_mask
+from graspexp.vision.descriptors import Descriptors, fit_plane_ransac, floor_mask
+from graspexp.vision.edges import edge_mask
+from graspexp.vision.stereo_edges import extract_descriptors
 from graspexp.vision.testscene import stereo_scene_xml
 
 # graspexp sets MUJOCO_GL=egl on import: mujoco must come after it.
@@ -123,8 +125,6 @@ def test_stereo_rectification_requires_a_baseline():
 def test_edge_masks_keep_edges_along_the_rows_and_drop_floor_texture():
     """The 2-D masks returned with the descriptors see all four top edges of a box turned so
     that two of them run along the epipolar rows, and lose most floor-texture edge pixels."""
-    from graspexp.vision.edges import edge_mask
-
     m, d = _scene()
     d.qpos[:3] = [0.45, 0.0, HALF[2]]
     mujoco.mj_forward(m, d)

@@ -4,14 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from graspexp.vision.edges import (
-    EdgeParams,
-    Edges2D,
-    _canny,
-    _clear_outside,
-    _colour_gradient,
-    _unshared,
-)
+from graspexp.vision.edges import EdgeParams, Edges2D, _canny, _colour_gradient
+from graspexp.vision.stereo_edges import _clear_outside, _unshared
 
 
 @pytest.mark.parametrize(

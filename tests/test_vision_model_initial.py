@@ -5,7 +5,7 @@ import importlib
 import numpy as np
 
 from graspexp import se3
-from graspexp.vision.edges import Descriptors
+from graspexp.vision.descriptors import Descriptors
 from graspexp.vision.initial import edge_grasps, initial_density
 from graspexp.vision.model import ModelParams, acquire_model, visual_model
 from graspexp.vision.testscene import stereo_scene_xml

@@ -17,10 +17,12 @@ One call for the experiment (objects.ObjectModel `obj`, scene.Scene `scene`)::
     h = initial_density_for(obj, rng)       # the same without a scene at hand
 
 Modules: camera (render, calibration, rectification), edges (2-D edges on the colour
-gradient, epipolar matching, descriptors, floor removal), model (the accumulated model and the
-view-aware model of resting poses), pose (PoseEstimator, pose_error), initial (edge grasps),
-perception (the entry point), pictures (Figures 7 and 11, overlays), evaluate (`graspexp
-perceive`), testscene (a small world for tests).
+gradient, EdgeParams), bilinear (sub-pixel sampling), stereo_edges (epipolar matching,
+triangulation, extract_descriptors), descriptors (the Descriptors value type and its files,
+voxel pooling, floor removal), model (the accumulated model and the view-aware model of resting
+poses), pose (PoseEstimator, pose_error), initial (edge grasps), perception (the entry point),
+pictures (Figures 7 and 11, overlays), evaluate (`graspexp perceive`), testscene (a small world
+for tests).
 """
 
 from graspexp.vision.perception import Perception, initial_density_for

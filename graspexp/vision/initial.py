@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from graspexp import se3
-from graspexp.vision.edges import Descriptors
+from graspexp.vision.descriptors import Descriptors
 
 __all__ = ["edge_grasps", "initial_density"]
 

@@ -23,12 +23,9 @@ import numpy as np
 from graspexp import se3
 from graspexp.config import ASSETS_DIR
 from graspexp.vision.camera import StereoCamera
-from graspexp.vision.edges import (
-    Descriptors,
-    EdgeParams,
-    _pool,
-    extract_descriptors,
-)
+from graspexp.vision.descriptors import Descriptors, _pool
+from graspexp.vision.edges import EdgeParams
+from graspexp.vision.stereo_edges import extract_descriptors
 
 __all__ = [
     "MODEL_DIR",

@@ -19,7 +19,8 @@ import mujoco
 import numpy as np
 
 from graspexp.vision.camera import StereoCamera
-from graspexp.vision.edges import Descriptors, EdgeParams, StereoEdges, extract_descriptors
+from graspexp.vision.descriptors import Descriptors
+from graspexp.vision.edges import EdgeParams
 from graspexp.vision.initial import initial_density
 from graspexp.vision.model import (
     MODEL_DIR,
@@ -30,6 +31,7 @@ from graspexp.vision.model import (
     visual_model,
 )
 from graspexp.vision.pose import PoseEstimate, PoseEstimator, PoseParams
+from graspexp.vision.stereo_edges import StereoEdges, extract_descriptors
 
 __all__ = ["Perception", "View", "initial_density_for"]
 

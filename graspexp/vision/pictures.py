@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from graspexp import se3
-from graspexp.vision.edges import Descriptors
+from graspexp.vision.descriptors import Descriptors
 
 __all__ = ["draw_density", "draw_model", "overlay"]
 

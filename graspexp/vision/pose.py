@@ -38,9 +38,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from graspexp import se3
+from graspexp.vision.bilinear import _blend, _corners
 from graspexp.vision.camera import StereoCalibration
-from graspexp.vision.edges import Descriptors, StereoEdges, _blend, _corners
+from graspexp.vision.descriptors import Descriptors
 from graspexp.vision.model import ViewModel
+from graspexp.vision.stereo_edges import StereoEdges
 
 __all__ = ["PoseEstimate", "PoseEstimator", "PoseParams", "pose_error"]
 
