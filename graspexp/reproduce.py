@@ -110,16 +110,16 @@ def reproduce(
     resume: bool = False,
     config: str | Path | None = None,
     progress: bool | None = None,
-    runner: str | None = None,
+    runner: Callable[[experiment.RunSpec, int], experiment.TrialRunner] | None = None,
     command: str | None = None,
     log=None,
 ) -> Path:
     """Run the protocol (module docstring) into `out`, then write the report; its path.
 
     A folder that already holds a reproduction is refused unless `resume`, which skips
-    finished runs and continues the others from their logs. `runner` names a TrialRunner
-    factory (tests); `command` is recorded as the command that produced the runs; `log`
-    (callable taking one line) hears about progress.
+    finished runs and continues the others from their logs. `runner` is a TrialRunner
+    factory (tests; default: the simulated robot); `command` is recorded as the command that
+    produced the runs; `log` (callable taking one line) hears about progress.
     """
     cfg, exp_path = load_reproduce(config)
     profile_name = "quick" if quick else "full"

@@ -93,7 +93,7 @@ def fake_out(tmp_path_factory):
     out = tmp / "out"
     _initial(experiment.density_path(out / "pan", "initial"))
     path = reproduce.reproduce(out, config=_quick_config(tmp), quick=True, progress=False,
-                               runner="test_reproduce:make_fake", command="test")  # fmt: skip
+                               runner=make_fake, command="test")  # fmt: skip
     return out, path
 
 
@@ -168,10 +168,10 @@ def test_resume_skips_finished_runs_and_a_second_run_needs_resume(fake_out, tmp_
     out, _ = fake_out
     cfg = _quick_config(tmp_path)
     with pytest.raises(GraspexpError, match="--resume"):
-        reproduce.reproduce(out, config=cfg, quick=True, runner="test_reproduce:make_fake")
+        reproduce.reproduce(out, config=cfg, quick=True, runner=make_fake)
     logs = {r: (out / "pan" / r / "trials.mcap").read_bytes() for r in MODES}
     reproduce.reproduce(out, config=cfg, quick=True, resume=True, progress=False,
-                        runner="test_reproduce:make_fake")  # fmt: skip
+                        runner=make_fake)  # fmt: skip
     assert {r: (out / "pan" / r / "trials.mcap").read_bytes() for r in MODES} == logs
     manifest = json.loads((out / "reproduce.json").read_text())
     assert len(manifest["sessions"]) == 2
@@ -184,7 +184,7 @@ def test_an_object_without_success_stops_after_its_initial_row(tmp_path):
         _initial(experiment.density_path(out / o, "initial"))
     cfg = _quick_config(tmp_path, ("pan", "knife"))
     reproduce.reproduce(out, config=cfg, quick=True, progress=False,
-                        runner="test_reproduce:make_fake")  # fmt: skip
+                        runner=make_fake)  # fmt: skip
     assert not (out / "knife" / "empirical").exists()
     assert not experiment.density_path(out / "knife", "empirical").exists()
     knife = read_trials(out / "knife" / "initial" / "trials.mcap")
@@ -203,7 +203,7 @@ def test_an_object_without_success_stops_after_its_initial_row(tmp_path):
     assert all(c.verdict != findings.REPRODUCED for c in cl.values())
     # resuming skips everything, the knife's missing rows included
     reproduce.reproduce(out, config=cfg, quick=True, resume=True, progress=False,
-                        runner="test_reproduce:make_fake")  # fmt: skip
+                        runner=make_fake)  # fmt: skip
     steps = json.loads((out / "reproduce.json").read_text())["sessions"][-1]["steps"]
     assert all(s["skipped"] for s in steps)
 

@@ -2,7 +2,7 @@
 foxglove's, and the run header's metadata values (each stored as JSON text).
 
 Foxglove messages carry quaternions as {x, y, z, w}; graspexp's own records and everything in
-Python use (w, x, y, z): the conversion happens here and in replay.py only.
+Python use (w, x, y, z): the conversion happens here and in replay_converter.py only.
 """
 
 from __future__ import annotations
