@@ -38,7 +38,7 @@ def main() -> None:
         rng = np.random.default_rng(0)
         with Perception(obj, scene) as perception:
             perception.estimator  # noqa: B018 (load the model outside the timings)
-            perception.estimate()  # warm up the renderer and caches
+            perception.estimate(np.random.default_rng(0))  # warm up the renderer and caches
             times, errs, oks = [], [], 0
             for _ in range(DROPS):
                 robot.drop_object_randomly(rng)

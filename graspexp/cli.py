@@ -245,7 +245,9 @@ def density_initial_cmd(
     model_picture: Path = typer.Option(
         None, "--model-picture", help="Draw the visual model (Figure 7) here."
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the particles' free angles."),
+    seed: int = typer.Option(
+        0, "--seed", help="Seed of the particles' free angles and of those the picture draws."
+    ),
 ) -> None:
     """The initial density h of OBJECT from the edges of its visual model (paper section 4.3)."""
     import numpy as np
@@ -263,7 +265,8 @@ def density_initial_cmd(
     scene.close()
     typer.echo(f"wrote {h.save(out)} ({len(h)} particles from {len(desc)} descriptors)")
     if picture is not None:
-        typer.echo(f"wrote {draw_density(h.positions, h.quaternions, picture, desc)}")
+        drawn = draw_density(h.positions, h.quaternions, picture, np.random.default_rng(seed), desc)
+        typer.echo(f"wrote {drawn}")
     if model_picture is not None:
         typer.echo(f"wrote {draw_model(desc, model_picture, model.name)}")
 

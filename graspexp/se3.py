@@ -19,6 +19,7 @@ __all__ = [
     "Pose",
     "axis_angle_to_quat",
     "canonical",
+    "exp_so3",
     "matrix_to_quat",
     "quat_angle",
     "quat_conj",
@@ -28,6 +29,9 @@ __all__ = [
     "quat_to_axis_angle",
     "quat_to_matrix",
     "random_quaternions",
+    "rot_z",
+    "rotate_each",
+    "skew",
 ]
 
 
@@ -152,6 +156,53 @@ def random_quaternions(n: int | tuple[int, ...], rng: np.random.Generator) -> np
     shape = (n,) if isinstance(n, int) else tuple(n)
     g = rng.standard_normal((*shape, 4))
     return canonical(quat_normalize(g))
+
+
+def rot_z(angle: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) about +z by `angle` (radians, (...))."""
+    c, s = np.cos(angle), np.sin(angle)
+    r = np.zeros((*np.shape(angle), 3, 3))
+    r[..., 0, 0] = c
+    r[..., 0, 1] = -s
+    r[..., 1, 0] = s
+    r[..., 1, 1] = c
+    r[..., 2, 2] = 1.0
+    return r
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (..., 3, 3) of vectors v (..., 3): skew(v) @ u = v x u."""
+    z = np.zeros(v.shape[:-1])
+    return np.stack(
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], -1),
+            np.stack([v[..., 2], z, -v[..., 0]], -1),
+            np.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
+        -2,
+    )
+
+
+def exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors w (..., 3) (radians along the axis).
+
+    Rodrigues: exp(skew(w)) = I + sin(t) K + (1 - cos(t)) K^2, t = |w|, K = skew(w / t);
+    I + skew(w) where t < 1e-12.
+    """
+    th = np.linalg.norm(w, axis=-1)
+    small = th < 1e-12
+    k = skew(w / np.where(small, 1.0, th)[..., None])
+    s = np.where(small, 0.0, np.sin(th))[..., None, None]
+    c = np.where(small, 0.0, 1 - np.cos(th))[..., None, None]
+    out = np.eye(3) + s * k + c * np.matmul(k, k)
+    out[small] = np.eye(3) + skew(w[small])
+    return out
+
+
+def rotate_each(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vector sets v (..., N, 3), each turned by its rotation matrix rot (..., 3, 3):
+    rot[h] @ v[h, n]."""
+    return np.matmul(v, np.swapaxes(rot, -1, -2))
 
 
 class Pose(NamedTuple):

@@ -135,3 +135,45 @@ def test_vectorized_over_leading_axes():
     assert se3.quat_to_matrix(q).shape == (5, 7, 3, 3)
     assert se3.matrix_to_quat(se3.quat_to_matrix(q)).shape == (5, 7, 4)
     assert se3.quat_angle(q, q[:, :1]).shape == (5, 7)
+
+
+@given(st.floats(-10.0, 10.0, allow_nan=False))
+def test_rot_z_is_the_turn_about_z(angle):
+    q = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), angle)
+    np.testing.assert_allclose(se3.rot_z(angle), se3.quat_to_matrix(q), atol=1e-12)
+
+
+@given(vecs, vecs)
+def test_skew_is_the_cross_product(v, u):
+    np.testing.assert_allclose(se3.skew(v) @ u, np.cross(v, u), atol=1e-12)
+
+
+@given(vecs.filter(lambda v: np.linalg.norm(v) > 1e-9))
+def test_exp_so3_is_the_rotation_of_the_rotation_vector(w):
+    angle = np.linalg.norm(w)
+    q = se3.axis_angle_to_quat(w / angle, angle)
+    np.testing.assert_allclose(se3.exp_so3(w), se3.quat_to_matrix(q), atol=1e-12)
+
+
+def test_exp_so3_near_zero_and_over_leading_axes():
+    rng = np.random.default_rng(2)
+    w = rng.standard_normal((4, 6, 3))
+    w[0, 0] = 0.0
+    w[1, 2] = 1e-13
+    r = se3.exp_so3(w)
+    assert r.shape == (4, 6, 3, 3)
+    np.testing.assert_array_equal(r[0, 0], np.eye(3))
+    np.testing.assert_allclose(r[1, 2], np.eye(3) + se3.skew(w[1, 2]), atol=1e-15)
+    for i, j in [(2, 3), (3, 5)]:
+        np.testing.assert_allclose(r[i, j], se3.exp_so3(w[i, j][None])[0], atol=1e-15)
+    np.testing.assert_allclose(np.swapaxes(r, -1, -2) @ r, np.broadcast_to(np.eye(3), r.shape),
+                               atol=1e-12)  # fmt: skip
+
+
+def test_rotate_each_turns_each_set_by_its_rotation():
+    rng = np.random.default_rng(4)
+    rot = se3.quat_to_matrix(se3.random_quaternions(5, rng))
+    v = rng.standard_normal((5, 7, 3))
+    np.testing.assert_allclose(
+        se3.rotate_each(rot, v), np.einsum("hij,hnj->hni", rot, v), atol=1e-12
+    )

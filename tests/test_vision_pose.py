@@ -5,10 +5,13 @@ import importlib
 from dataclasses import replace
 
 import numpy as np
+import pose_reference as ref
 import pytest
+from scipy.spatial import cKDTree
 
 from graspexp import se3
 from graspexp.vision.evaluate import summarize
+from graspexp.vision.hypotheses import _peak_bins
 from graspexp.vision.pose import pose_error
 
 # graspexp sets MUJOCO_GL=egl on import: mujoco must come after it.
@@ -68,7 +71,7 @@ def test_pose_estimation_recovers_resting_poses(setup):
 def test_view_without_the_object_reports_failure(setup):
     _obj, scene, _robot, perception = setup
     scene.set_object_pose(se3.Pose(np.array([3.0, 3.0, -1.0]), np.array([1.0, 0, 0, 0])))
-    est = perception.estimate()
+    est = perception.estimate(np.random.default_rng(0))
     assert not est.ok and est.reason
 
 
@@ -121,24 +124,22 @@ def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images)
     est = perception.estimator
     _rest(scene, robot, est.vm.stable[0][0], 1.0, np.array([0.45, 0.03]))
     view, _t = perception.look()
-    near, images = est._prepare(view.descriptors, view.edges, np.random.default_rng(0))
+    near, images = est.prepare(view.descriptors, view.edges, np.random.default_rng(0))
     images = images if with_images else None
-    kept = est._coarse(near, images)
+    kept = est.search.search(near, images)
     # Pushed off their coarse poses so that the steps move them (and some lose their matches).
     rng = np.random.default_rng(1)
     rots = np.stack([se3.quat_to_matrix(se3.random_quaternions(1, rng)[0]) @ r for r, _ in kept])
     rots[: len(kept) // 2] = [r for r, _ in kept[: len(kept) // 2]]
     trs = np.stack([t for _, t in kept]) + rng.normal(0.0, 0.004, (len(kept), 3))
-    rb, tb = est._refine_batch(rots, trs, near, images)
-    from scipy.spatial import cKDTree
-
+    rb, tb = est.refinement.refine(rots, trs, near, images)
     tree = cKDTree(near.positions)
-    inl, fs, fm, fe, score = est._final_scores(rb, tb, near, tree, images)
+    inl, fs, fm, fe, score = est.judge.scores(rb, tb, near, tree, images)
     for k in range(len(kept)):
-        r1, t1 = est._refine(rots[k], trs[k], near, images)
+        r1, t1 = ref.refine(est, rots[k], trs[k], near, images)
         np.testing.assert_allclose(rb[k], r1, atol=1e-9)
         np.testing.assert_allclose(tb[k], t1, atol=1e-9)
-        inl1, fs1, fm1 = est._score3d(r1, t1, near, tree)
+        inl1, fs1, fm1 = ref.score3d(est, r1, t1, near, tree)
         assert (inl[k], fs[k], fm[k]) == (inl1.sum(), pytest.approx(fs1), pytest.approx(fm1))
         fe1 = 1.0
         if images is not None:
@@ -150,8 +151,6 @@ def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images)
 
 
 def test_peak_bins_is_the_dense_histograms_argmax():
-    from graspexp.vision.pose import _peak_bins
-
     rng = np.random.default_rng(7)
     for _ in range(200):
         h, bins = int(rng.integers(1, 12)), int(rng.integers(1, 40))
@@ -167,13 +166,13 @@ def test_stacked_tree_finds_the_nearest_visible_descriptor(setup):
     _obj, _scene, _robot, perception = setup
     est = perception.estimator
     rng = np.random.default_rng(3)
-    model = est.model.positions
+    model = est.visible.model.positions
     local = model[rng.integers(0, len(model), 400)] + rng.normal(0.0, 0.006, (400, 3))
     views = rng.integers(0, est.vm.visible.shape[1], 400)
     gate = 0.008
-    dist, mi = est._nearest_visible(local, views, gate)
+    dist, mi = est.visible.nearest(local, views, gate)
     for i in range(len(local)):
-        idx = np.flatnonzero(est._vis_dense[:, views[i]])
+        idx = np.flatnonzero(est.visible.dense[:, views[i]])
         d = np.linalg.norm(model[idx] - local[i], axis=1)
         j = int(np.argmin(d))
         if d[j] < gate:
@@ -231,10 +230,11 @@ def test_the_yaw_search_turns_a_round_object_about_its_axis(setup):
     est = perception.estimator
     truth = _rest(scene, robot, est.vm.stable[0][0], 2.0, np.array([0.45, -0.10]))
     view, _t = perception.look()
-    _near, images = est._prepare(view.descriptors, view.edges, np.random.default_rng(0))
+    _near, images = est.prepare(view.descriptors, view.edges, np.random.default_rng(0))
     off = np.radians(6.0)
     rot = se3.quat_to_matrix(se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), off))
     r0 = rot @ se3.quat_to_matrix(truth.quaternion)
-    r1, t1 = est._yaw_search(r0, np.asarray(truth.position, float), images)
+    r1, t1 = est.refinement.yaw_search(r0[None], np.asarray(truth.position, float)[None], images)
+    r1, t1 = r1[0], t1[0]
     ep, er = pose_error(se3.Pose(t1, se3.matrix_to_quat(r1)), truth, obj.symmetries)
     assert er < np.radians(2.0) and ep < 0.002

@@ -8,7 +8,7 @@ One call for the experiment (objects.ObjectModel `obj`, scene.Scene `scene`)::
     from graspexp.vision import Perception, initial_density_for
 
     perception = Perception(obj, scene)     # visual models from assets/objects/visual/ (cached)
-    est = perception.estimate()             # one stereo view of scene.data
+    est = perception.estimate(rng)          # one stereo view of scene.data
     if est.ok:                              # est.pose: object_to_world (se3.Pose)
         ...                                 # est.score, est.timing {"render","extract","pose"} s
     else:                                   # est.reason: "object not visible", "poor fit: ..."
@@ -18,7 +18,10 @@ One call for the experiment (objects.ObjectModel `obj`, scene.Scene `scene`)::
 
 Modules: camera (render, calibration, rectification), edges (2-D edges on the colour
 gradient, epipolar matching, descriptors, floor removal), model (the accumulated model and the
-view-aware model of resting poses), pose (PoseEstimator, pose_error), initial (edge grasps),
+view-aware model of resting poses), pose (PoseEstimator, pose_error) with its settings
+(pose_params) and stages: visible (the model seen from a pose), hypotheses (the coarse search),
+refinement (yaw search, Gauss-Newton), judge (scores, failure tests) and edge_images (the 2-D
+edges' distance transforms); initial (edge grasps),
 perception (the entry point), pictures (Figures 7 and 11, overlays), evaluate (`graspexp
 perceive`), testscene (a small world for tests).
 """

@@ -3,7 +3,7 @@ descriptors, estimate the object's pose; and the object's initial grasp density.
 
     from graspexp.vision import Perception
     perception = Perception(obj, scene)          # loads (or acquires and caches) the models
-    est = perception.estimate(scene.data)        # PoseEstimate: ok, pose, score, reason, timing
+    est = perception.estimate(rng, scene.data)   # PoseEstimate: ok, pose, score, reason, timing
     h = perception.initial_density(rng)          # GraspDensity of edge grasps (object frame)
 
 Perception reads only the rendered images and the rig's calibration of `scene`; the visual
@@ -29,7 +29,8 @@ from graspexp.vision.model import (
     view_model,
     visual_model,
 )
-from graspexp.vision.pose import PoseEstimate, PoseEstimator, PoseParams
+from graspexp.vision.pose import PoseEstimate, PoseEstimator
+from graspexp.vision.pose_params import PoseParams
 
 __all__ = ["Perception", "View", "initial_density_for"]
 
@@ -115,18 +116,17 @@ class Perception:
         return View(left, right, desc, edges)
 
     def estimate_view(
-        self, view: View, rng: np.random.Generator | None = None, prior: PoseEstimate | None = None
+        self, view: View, rng: np.random.Generator, prior: PoseEstimate | None = None
     ) -> PoseEstimate:
-        """The pose in a View; `prior`: an earlier estimate to try first (see
-        `PoseEstimator.estimate`)."""
+        """The pose in a View; rng: see `PoseEstimator.estimate`; `prior`: an earlier estimate
+        to try first (see `PoseEstimator.estimate`)."""
         t0 = time.perf_counter()
         est = self.estimator.estimate(view.descriptors, view.edges, rng, prior)
         return est.with_timing(pose=time.perf_counter() - t0)
 
-    def estimate(
-        self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None
-    ) -> PoseEstimate:
-        """object_to_world from one stereo view of the current state (`ok` False: failed)."""
+    def estimate(self, rng: np.random.Generator, data: mujoco.MjData | None = None) -> PoseEstimate:
+        """object_to_world from one stereo view of the current state of data (None: the
+        scene's) (`ok` False: failed); rng: see `PoseEstimator.estimate`."""
         view, timing = self.look(data)
         return self.estimate_view(view, rng).with_timing(**timing)
 

@@ -68,16 +68,16 @@ def draw_density(
     positions: np.ndarray,
     quaternions: np.ndarray,
     path: str | Path,
+    rng: np.random.Generator,
     model: Descriptors | None = None,
     count: int = 300,
-    rng: np.random.Generator | None = None,
     title: str = "initial density",
 ) -> Path:
     """Figures 8 and 11: grasps (object frame) as paddle glyphs: a stem along the approach
-    axis ending at the TCP and a short bar along the closing line (+y), for `count` of them."""
+    axis ending at the TCP and a short bar along the closing line (+y), for `count` of them
+    (drawn with rng)."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    rng = rng or np.random.default_rng(0)
     n = len(positions)
     pick = rng.choice(n, min(count, n), replace=False)
     p = positions[pick]
