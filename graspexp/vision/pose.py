@@ -1,7 +1,7 @@
 """6-D pose of the object from one stereo view (paper §5), with a view-aware model.
 
 Input: the scene's 3-D edge descriptors (world frame) and, optionally, the 2-D edge masks of the
-rectified pair (edges.StereoEdges); prior knowledge: the object's view-aware model
+rectified pair (stereo_edges.StereoEdges); prior knowledge: the object's view-aware model
 (model.ViewModel: descriptors in the object frame, which of them each acquisition view sees,
 and the object's resting poses). Nothing here reads the simulator's state.
 
