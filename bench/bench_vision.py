@@ -24,6 +24,7 @@ def main() -> None:
     from graspexp.objects import load_object
     from graspexp.robot import Robot
     from graspexp.scene import build_scene
+    from graspexp.supervisor import Supervisor
     from graspexp.vision.perception import Perception
     from graspexp.vision.pose import pose_error
 
@@ -34,14 +35,14 @@ def main() -> None:
     for name in ("pan", "knife", "basket"):
         obj = load_object(name)
         scene = build_scene(obj)
-        robot = Robot(scene)
         rng = np.random.default_rng(0)
+        supervisor = Supervisor(scene, Robot(scene, rng=rng))
         with Perception(obj, scene) as perception:
             perception.estimator  # noqa: B018 (load the model outside the timings)
             perception.estimate()  # warm up the renderer and caches
             times, errs, oks = [], [], 0
             for _ in range(DROPS):
-                robot.drop_object_randomly(rng)
+                supervisor.drop_object_randomly(rng)
                 best = np.full(4, np.inf)
                 for _r in range(REPEATS):
                     t0 = time.perf_counter()
@@ -52,7 +53,7 @@ def main() -> None:
                 times.append(best)
                 if est.ok:
                     oks += 1
-                    errs.append(pose_error(est.pose, scene.object_pose(), obj.symmetries))
+                    errs.append(pose_error(est.pose, supervisor.object_pose(), obj.symmetries))
         scene.close()
         med = np.median(np.array(times), axis=0) * 1e3
         e = np.median(np.array(errs), axis=0) if errs else (np.nan, np.nan)

@@ -200,6 +200,48 @@ def diff_cmd(
         raise typer.Exit(1)
 
 
+def scene_command(
+    name: str,
+    *,
+    xml: str | Path | None = None,
+    image: str | Path | None = None,
+    camera: str = "stereo_left",
+    seed: int = 0,
+) -> list[str]:
+    """`graspexp scene`: build the scene with object `name`, let the supervisor drop it at a
+    random pose (seed), optionally write the MJCF and a PNG of `camera`; returns the lines to
+    print."""
+    # The simulator's modules load only for the commands that use them (as in every command).
+    import numpy as np
+
+    from graspexp.objects import load_object
+    from graspexp.robot import Robot
+    from graspexp.scene import SceneError, build_scene
+    from graspexp.supervisor import Supervisor
+
+    obj = load_object(name)
+    scene = build_scene(obj)
+    rng = np.random.default_rng(seed)
+    placed = Supervisor(scene, Robot(scene, rng=rng)).drop_object_randomly(rng)
+    m = scene.model
+    pose = placed.object_pose
+    lines = [
+        f"scene: {obj.name}, {m.nbody} bodies, {m.njnt} joints, {m.ngeom} geoms "
+        f"({len(obj.hulls)} collision hulls), {m.nu} actuators, timestep {m.opt.timestep} s",
+        f"object at x={pose.position[0]:.3f} y={pose.position[1]:.3f} z={pose.position[2]:.3f} m "
+        f"after {placed.attempts} drop(s)"
+        + ("" if placed.ok else f" (unusable: {placed.reasons})"),
+    ]
+    if xml is not None:
+        lines.append(f"wrote {scene.write_xml(xml)}")
+    if image is not None:
+        if camera not in scene.ids.cameras:
+            raise SceneError(f"camera {camera!r}: expected one of {', '.join(scene.ids.cameras)}")
+        lines.append(f"wrote {scene.render_png(image, camera)}")
+    scene.close()
+    return lines
+
+
 @app.command("scene")
 def scene_cmd(
     obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config path."),
@@ -209,8 +251,6 @@ def scene_cmd(
     seed: int = typer.Option(0, help="Seed of the random drop that places the object."),
 ) -> None:
     """Build the simulated platform with OBJECT dropped in the workspace; write MJCF or PNG."""
-    from graspexp.scene import scene_command
-
     for line in scene_command(obj, xml=xml, image=image, camera=camera, seed=seed):
         typer.echo(line)
 

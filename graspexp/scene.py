@@ -580,39 +580,3 @@ def build_scene(
         static_object=static_object,
     )
     return Scene(spec, platform, obj)
-
-
-def scene_command(
-    name: str,
-    *,
-    xml: str | Path | None = None,
-    image: str | Path | None = None,
-    camera: str = "stereo_left",
-    seed: int = 0,
-) -> list[str]:
-    """`graspexp scene`: build the scene with object `name`, drop it at a random pose (seed),
-    optionally write the MJCF and a PNG of `camera`; returns the lines to print."""
-    from graspexp.objects import load_object
-    from graspexp.robot import Robot
-
-    obj = load_object(name)
-    scene = build_scene(obj)
-    robot = Robot(scene)
-    placed = robot.drop_object_randomly(np.random.default_rng(seed))
-    m = scene.model
-    pose = placed.object_pose
-    lines = [
-        f"scene: {obj.name}, {m.nbody} bodies, {m.njnt} joints, {m.ngeom} geoms "
-        f"({len(obj.hulls)} collision hulls), {m.nu} actuators, timestep {m.opt.timestep} s",
-        f"object at x={pose.position[0]:.3f} y={pose.position[1]:.3f} z={pose.position[2]:.3f} m "
-        f"after {placed.attempts} drop(s)"
-        + ("" if placed.ok else f" (unusable: {placed.reasons})"),
-    ]
-    if xml is not None:
-        lines.append(f"wrote {scene.write_xml(xml)}")
-    if image is not None:
-        if camera not in scene.ids.cameras:
-            raise SceneError(f"camera {camera!r}: expected one of {', '.join(scene.ids.cameras)}")
-        lines.append(f"wrote {scene.render_png(image, camera)}")
-    scene.close()
-    return lines

@@ -9,19 +9,19 @@ table's `restart`), so that after a planner rejection the next trial samples a n
 same estimate, and after an error that may have moved the object it estimates anew.
 
 What the robot knows: the images (pose estimate), its joint encoders, the F/T sensor, the
-finger gap. What only the supervisor knows (ground truth): the object's true pose and the true
-contacts; the supervisor uses them to report collisions the robot missed, and to re-place the
-object when it lands out of reach or out of view, or when no grasp could be executed for a long
-streak of trials (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). The physics also says when the object
-has come to rest, which decides only how long the robot waits before it takes its images.
-Nothing of it reaches the estimate, the density or the planner.
+finger gap. What only the supervisor (graspexp/supervisor.py) knows (ground truth): the
+object's true pose and velocity and the true contacts; it uses them to report collisions the
+robot missed, and to re-place the object when it lands out of reach or out of view, or when no
+grasp could be executed for a long streak of trials (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). It also
+says when the object has come to rest, which decides only how long the robot waits before it
+takes its images. Every read of the truth here goes through `GraspTrials.supervisor`, to hand it
+to the supervisor or to log it; nothing of it reaches the estimate, the density or the planner.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import cv2
 import mujoco
@@ -31,26 +31,15 @@ from graspexp.config import ExperimentConfig, PlatformConfig
 from graspexp.density import GraspDensity
 from graspexp.fsm import StateMachine
 from graspexp.log import TrialLog
+from graspexp.objects import load_object
 from graspexp.planner import Planner, PlanResult
-from graspexp.robot import PrimitiveResult, Robot, robot_contacts
-from graspexp.se3 import Pose, quat_angle
+from graspexp.robot import PrimitiveResult, Robot
+from graspexp.scene import build_scene
+from graspexp.se3 import Pose
+from graspexp.supervisor import Supervisor
+from graspexp.vision.perception import Perception
+from graspexp.vision.pose import PoseEstimate
 
-if TYPE_CHECKING:
-    from graspexp.vision.pose import PoseEstimate
-
-#: A grasp on an object lying still that moves it more than this before the fingers close was a
-#: collision (the supervisor saw the gripper knock the object).
-SUPERVISOR_SHIFT_M = 0.010
-SUPERVISOR_TURN_RAD = np.radians(8.0)
-#: After this many trials in a row without an inverse-kinematics solution the supervisor moves
-#: the object (it lies out of the arm's reach for the density's grasps).
-MAX_NO_IK_STREAK = 25
-#: After this many trials in a row in which no grasp was executed (each was out of reach or
-#: rejected by the planner) the supervisor moves the object: it lies where the density offers
-#: no grasp the robot can try, and nothing else would ever move it. (In the pan's initial row
-#: about one trial in nine executes a grasp, so 200 idle trials in a row do not happen by
-#: chance in a pose that has executable grasps.)
-MAX_IDLE_STREAK = 200
 #: A new stereo pair shows an unchanged scene when at most UNCHANGED_PIXELS pixels of each image
 #: differ from the pair of the standing estimate by more than UNCHANGED_LEVELS (of 255) in a
 #: colour channel; the estimate then stands. (Re-rendering an unchanged scene changes no pixel
@@ -71,8 +60,9 @@ class TrialContext:
     density_value: float | None = None
     approach: np.ndarray | None = None  # (k, 6) joint waypoints pre-grasp -> grasp
     plan: PlanResult | None = None
-    object_before_close: Pose | None = None
+    object_before_close: Pose | None = None  # the true pose before the approach
     object_true: Pose | None = None  # the true pose when the trial's stereo pair was taken
+    misplaced: bool = False  # the drop left the object out of the area, view or reach
     payload_mass: float | None = None
     events: dict = field(default_factory=dict)
     timing: dict = field(
@@ -87,9 +77,6 @@ class GraspTrials:
     """
 
     def __init__(self, spec, worker: int = 0, *, perception=None) -> None:
-        from graspexp.objects import load_object
-        from graspexp.scene import build_scene
-
         cfg = spec.config
         self.cfg = ExperimentConfig.model_validate(cfg["experiment"])
         self.platform = PlatformConfig.model_validate(cfg["platform"])
@@ -97,7 +84,9 @@ class GraspTrials:
         self.mode = spec.mode
         self.obj = load_object(spec.object)
         self.scene = build_scene(self.obj, self.platform)
-        self.robot = Robot(self.scene, self.platform)
+        # Each trial gives the robot its own generator (`run`); nothing draws from this one.
+        self.robot = Robot(self.scene, self.platform, rng=np.random.default_rng(0))
+        self.supervisor = Supervisor(self.scene, self.robot)
         pc = self.cfg.planner
         self.planner = Planner(
             self.scene.model,
@@ -118,8 +107,6 @@ class GraspTrials:
         self.estimate: Pose | None = None
         # The standing estimate (a good PoseEstimate) and the stereo pair it came from.
         self._seen: tuple[np.ndarray, np.ndarray, PoseEstimate] | None = None
-        self.no_ik_streak = 0
-        self.idle_streak = 0
         self.handlers = {
             "estimate_pose": self.estimate_pose,
             "sample_grasp": self.sample_grasp,
@@ -140,15 +127,14 @@ class GraspTrials:
         ctx = TrialContext(tlog=tlog, rng=rng, t0=float(d.time))
         if self.relocate:  # the supervisor drops the object at a new random pose
             t = time.perf_counter()
-            placed = self.robot.drop_object_randomly(rng)
+            placed = self.supervisor.drop_object_randomly(rng)
             ctx.timing["physics_s"] += time.perf_counter() - t
             if not placed.ok:
                 now = float(d.time) - ctx.t0
                 tlog.text(now, f"supervisor could not place the object: {placed.reasons}", 3)
             self.start = self.fsm.initial
             self.relocate = False
-        self._supervisor_relocates = False
-        true_start = self.scene.object_pose()
+        true_start = self.supervisor.object_pose()
         result = self.fsm.run(
             self.handlers,
             ctx,
@@ -158,20 +144,12 @@ class GraspTrials:
         )
         estimate_used = self.estimate
         self.start = result.restart
-        self.relocate = result.relocate or self._supervisor_relocates
-        self.no_ik_streak = self.no_ik_streak + 1 if result.reason == "no_ik" else 0
-        # No grasp executed: rejected by the planner (E_p) or out of reach.
-        idle = result.outcome == "e_p" or result.reason == "no_ik"
-        self.idle_streak = self.idle_streak + 1 if idle else 0
-        if not self.relocate and (
-            self.no_ik_streak >= MAX_NO_IK_STREAK or self.idle_streak >= MAX_IDLE_STREAK
-        ):
-            why = "out of reach" if self.no_ik_streak >= MAX_NO_IK_STREAK else "no executable grasp"
+        self.relocate = result.relocate or ctx.misplaced
+        why = self.supervisor.count_trial(result.outcome, result.reason, relocating=self.relocate)
+        if why is not None:
             ctx.events["supervisor_moves_object"] = why
             tlog.text(float(d.time) - ctx.t0, f"the supervisor moves the object ({why})", 2)
             self.relocate = True
-        if self.relocate:
-            self.no_ik_streak = self.idle_streak = 0
         if self.relocate or "drop" in result.path:  # the object lands anywhere: no prior
             self._seen = None
         if result.restart == self.fsm.initial or self.relocate:
@@ -209,19 +187,32 @@ class GraspTrials:
 
     # -- helpers ------------------------------------------------------------------------------
 
-    def _do(self, ctx: TrialContext, primitive, *args, **kwargs) -> PrimitiveResult:
-        """Run a robot primitive, log its samples, count its time as physics. After an F/T
-        collision, what truly touched (ground truth, for the log only) is recorded."""
+    def _do(
+        self, ctx: TrialContext, primitive, *args, parts: bool = False, **kwargs
+    ) -> PrimitiveResult:
+        """Run a robot primitive, count its time as physics, and log its samples: those of each
+        part as the part ends for a primitive of parts (`parts`: it takes `after_part`, as
+        `Robot.approach` does). After an F/T collision, what truly touched (the supervisor's
+        ground truth, for the log only) is recorded."""
+        logging = 0.0
+
+        def log(res: PrimitiveResult) -> None:
+            nonlocal logging
+            t = time.perf_counter()
+            self._log_samples(ctx, res)
+            logging += time.perf_counter() - t
+
         t = time.perf_counter()
-        res = primitive(*args, **kwargs)
-        ctx.timing["physics_s"] += time.perf_counter() - t
-        self._log_samples(ctx, res)
+        res = primitive(*args, after_part=log, **kwargs) if parts else primitive(*args, **kwargs)
+        ctx.timing["physics_s"] += time.perf_counter() - t - logging
+        if not parts:
+            self._log_samples(ctx, res)
         if res.collision is not None:
             ctx.events["ft_collision"] = {
                 **res.collision.to_dict(),
                 "true_contacts": sorted(
                     {f"{c.robot_geom}/{c.other_geom}" for c in
-                     robot_contacts(self.scene, include_pads_on_object=True)}
+                     self.supervisor.contacts(include_pads_on_object=True)}
                 ),
             }  # fmt: skip
         return res
@@ -244,7 +235,7 @@ class GraspTrials:
             ctx.tlog.samples(s.t[keep] - ctx.t0, s.q[keep], s.ft[keep], s.residual[keep],
                              s.gap[keep], self._link_names, pos, quat)  # fmt: skip
         now = float(self.scene.data.time) - ctx.t0
-        ctx.tlog.frames(now, {"object": self.scene.object_pose()})
+        ctx.tlog.frames(now, {"object": self.supervisor.object_pose()})
         if res.collision is not None:
             t = float(res.collision.time) - ctx.t0
             ctx.tlog.text(t, f"F/T collision during {res.primitive}", 3)
@@ -264,8 +255,6 @@ class GraspTrials:
     def perception(self):
         """The stereo pose estimator (built on first use: it loads the visual model)."""
         if self._perception is None:
-            from graspexp.vision.perception import Perception
-
             self._perception = Perception(self.obj, self.scene)
         return self._perception
 
@@ -283,9 +272,9 @@ class GraspTrials:
             self._do(ctx, self.robot.open_gripper)  # let go of what the fingers may still hold
         self._do(ctx, self.robot.park)
         t = time.perf_counter()
-        self.robot.settle()  # wait for the scene to be still (a pushed object may still move)
+        self.supervisor.settle()  # wait for the scene to be still (a pushed object may move)
         ctx.timing["physics_s"] += time.perf_counter() - t
-        ctx.object_true = self.scene.object_pose()  # the supervisor's, for the record
+        ctx.object_true = self.supervisor.object_pose()  # for the record
         t = time.perf_counter()
         left, right = self.perception.camera.render(self.scene.data)
         seen = self._seen
@@ -318,15 +307,6 @@ class GraspTrials:
         values = self.density.evaluate(positions, quats)
         return positions, quats, np.atleast_1d(values)
 
-    def _ik_approach(self, grasp_in_world: Pose, rng: np.random.Generator):
-        """Joint waypoints of the straight approach pre-grasp -> grasp, or None (no IK)."""
-        dist = self.platform.motion.pregrasp_distance
-        pre = grasp_in_world @ Pose(np.array([0.0, 0.0, -dist]), np.array([1.0, 0, 0, 0]))
-        sol = self.robot.kin.solve(pre, self.scene.arm_q(), rng)
-        if sol is None:
-            return None
-        return self.robot.kin.line(sol.q, grasp_in_world, self.platform.motion.line_step)
-
     def sample_grasp(self, ctx: TrialContext) -> str:
         """A grasp from the density aligned with the estimate; in best-achievable mode the
         first of `candidates` samples, in decreasing density order, that the arm can reach:
@@ -345,7 +325,7 @@ class GraspTrials:
             for rank, i in enumerate(order):
                 g = Pose(p[i], q[i])
                 gw = est @ g
-                approach = self._ik_approach(gw, ctx.rng)
+                approach = self.robot.approach_line(gw, self.scene.arm_q(), ctx.rng)
                 if self.mode == "best_achievable" and not self._reachable(approach, ctx.rng):
                     continue
                 ctx.grasp_in_object, ctx.grasp_in_world = g, gw
@@ -382,46 +362,19 @@ class GraspTrials:
             return "no_path"
         return res.status
 
-    def _supervisor_saw_collision(self, ctx: TrialContext) -> bool:
-        """Ground truth, as the human supervisor sees it: the object was knocked (moved) before
-        the fingers closed, or an arm or gripper part other than the pads touches it."""
-        before = ctx.object_before_close
-        now = self.scene.object_pose()
-        moved = before is not None and (
-            np.linalg.norm(now.position - before.position) > SUPERVISOR_SHIFT_M
-            or float(quat_angle(now.quaternion, before.quaternion)) > SUPERVISOR_TURN_RAD
-        )
-        touching = [
-            c
-            for c in robot_contacts(self.scene)
-            if c.other_geom != "floor" or "finger" not in c.robot_geom  # fingertips may dip
-        ]  # into the foam (paper §5.1); anything else touching floor or object collided
-        if moved or touching:
-            ctx.events["supervisor"] = {
-                "moved": bool(moved),
-                "contacts": sorted({f"{c.robot_geom}/{c.other_geom}" for c in touching}),
-            }
-            return True
-        return False
-
     def approach(self, ctx: TrialContext) -> str:
         """Open the fingers (the planner checked the approach with them open), follow the
-        planned path to the pre-grasp, then the straight line to the grasp; F/T-monitored."""
+        planned path to the pre-grasp, then the straight line to the grasp (`Robot.approach`,
+        F/T-monitored); then the supervisor looks for a collision the sensor missed."""
         if self.scene.finger_gap() < self.platform.gripper.max_opening - 0.001:
             self._do(ctx, self.robot.open_gripper)
-        ctx.object_before_close = self.scene.object_pose()
-        path = ctx.plan.path[1:] if ctx.plan is not None and ctx.plan.path is not None else None
-        res = self._do(ctx, self.robot.follow_path, path, monitor=True, name="approach")
+        ctx.object_before_close = self.supervisor.object_pose()
+        res = self._do(ctx, self.robot.approach, ctx.plan.path[1:], ctx.approach, parts=True)
         if res.ended == "collision":
             return "ft_collision"
-        res = self._do(
-            ctx, self.robot.follow_path, ctx.approach[1:], monitor=True, name="approach",
-            duration=max(0.1, 1.875 * self.platform.motion.pregrasp_distance
-                         / self.platform.motion.approach_speed),
-        )  # fmt: skip
-        if res.ended == "collision":
-            return "ft_collision"
-        if self._supervisor_saw_collision(ctx):
+        seen = self.supervisor.saw_collision(ctx.object_before_close)
+        if seen is not None:
+            ctx.events["supervisor"] = seen
             return "supervisor_collision"
         return "ok"
 
@@ -443,10 +396,10 @@ class GraspTrials:
         res = self._do(ctx, self.robot.move_to_drop)
         self._do(ctx, self.robot.open_gripper)
         t = time.perf_counter()
-        settled = self.robot.settle()
+        settled = self.supervisor.settle()
         ctx.timing["physics_s"] += time.perf_counter() - t
-        if self.robot.check_placement():  # out of the area, view or reach:
-            self._supervisor_relocates = True  # the supervisor moves it before the next trial
+        # Out of the area, view or reach: the supervisor moves it before the next trial.
+        ctx.misplaced = bool(self.supervisor.check_placement(ctx.rng))
         ctx.events["settled"] = bool(settled.settled)
         return "ok" if res.ok else "failed"
 

@@ -6,7 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from graspexp.cli import scene_command
 from graspexp.config import load_platform
+from graspexp.objects import load_object, object_names
 from graspexp.scene import (
     ARM_JOINTS,
     STEREO_CAMERAS,
@@ -17,10 +19,6 @@ from graspexp.scene import (
     stereo_rig_poses,
 )
 from graspexp.se3 import Pose, quat_to_matrix
-
-# The objects module (issue 3's object helper) provides the pan, knife and basket.
-objects = pytest.importorskip("graspexp.objects")
-load_object, object_names = objects.load_object, objects.object_names
 
 G = 9.81
 
@@ -205,8 +203,6 @@ def test_render_matches_projection(pan, platform, tmp_path):
 
 
 def test_scene_command_writes_a_loadable_mjcf(tmp_path):
-    from graspexp.scene import scene_command
-
     lines = scene_command("knife", xml=tmp_path / "knife.xml", seed=3)
     assert lines[0].startswith("scene: knife")
     assert "after" in lines[1] and "unusable" not in lines[1]

@@ -14,11 +14,9 @@ import pytest
 from graspexp.config import load_experiment
 from graspexp.density import GraspDensity
 from graspexp.experiment import RunSpec
+from graspexp.kinematics import TOP_DOWN
 from graspexp.log import TrialLog
-from graspexp.robot import TOP_DOWN
 from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
-
-pytest.importorskip("graspexp.objects")
 from graspexp.trial import GraspTrials
 
 ACROSS_HANDLE = quat_mul(TOP_DOWN, axis_angle_to_quat([0, 0, 1], np.pi / 2))
@@ -45,7 +43,7 @@ def staged(tmp_path: Path, config: dict, grasp_position, quaternion=ACROSS_HANDL
                    workers=1, max_trials=10, trials=1, config=config)  # fmt: skip
     runner = GraspTrials(spec)
     runner.scene.set_object_pose(Pose(np.array([0.45, 0.05, 0.01]), np.array([1.0, 0, 0, 0])))
-    runner.robot.settle()
+    runner.supervisor.settle()
     runner.estimate = runner.scene.object_pose()  # staged: vision is tested elsewhere
     runner.start, runner.relocate = "sample_grasp", False
     return runner
@@ -248,12 +246,89 @@ def test_the_supervisor_moves_an_object_that_offers_no_executable_grasp(
 ):
     """Trials in a row rejected by the planner (or out of reach) leave the object where it is;
     after MAX_IDLE_STREAK of them the supervisor moves it, and says so in the record."""
-    from graspexp import trial as trial_module
+    from graspexp import supervisor as supervisor_module
 
-    monkeypatch.setattr(trial_module, "MAX_IDLE_STREAK", 3)
+    monkeypatch.setattr(supervisor_module, "MAX_IDLE_STREAK", 3)
     runner = staged(tmp_path, config, [0.0, 0.15, -0.04])  # into the floor: always E_p
     recs = [run_one(runner, seed)[0] for seed in range(3)]
     assert [r["reason"] for r in recs] == ["planner_collision_floor"] * 3
     assert "supervisor_moves_object" not in recs[0] and "supervisor_moves_object" not in recs[1]
     assert recs[2]["supervisor_moves_object"] == "no executable grasp"
-    assert runner.relocate and runner.idle_streak == 0
+    assert runner.relocate and runner.supervisor.idle_streak == 0
+
+
+def test_a_collision_the_ft_sensor_misses_is_seen_by_the_supervisor(tmp_path, config):
+    """The estimate 3.5 cm off across the handle: the left finger comes down on the handle.
+    With an F/T sensor blind to it (thresholds out of reach) the approach ends, and the
+    supervisor sees a finger plate touching the object: the trial ends supervisor_collision
+    (E_r) after the approach, naming the contact."""
+    ft = {**config["platform"]["ft"], "force_threshold_n": 1e6, "torque_threshold_nm": 1e6}
+    blind = {**config, "platform": {**config["platform"], "ft": ft}}
+    runner = staged(tmp_path, blind, [0.0, 0.15, 0.019])
+    true = runner.estimate
+    runner.estimate = Pose(true.position - np.array([0.035, 0.0, 0.0]), true.quaternion)
+    rec, _ = run_one(runner)
+    assert (rec["outcome"], rec["reason"]) == ("e_r", "supervisor_collision")
+    assert rec["path"][-2] == "approach" and "ft_collision" not in rec
+    contacts = rec["supervisor"]["contacts"]
+    assert any(c.startswith("finger_left_plate/object_") for c in contacts), contacts
+    assert runner.start == "estimate_pose"
+
+
+def test_an_object_dropped_out_of_the_area_is_moved_by_the_supervisor(
+    tmp_path, config, monkeypatch
+):
+    """A successful trial whose drop leaves the object outside the drop area (here: an area
+    shrunk to x in [0.30, 0.36] m after staging; the drop pose is at x = 0.45 m): the
+    supervisor moves it before the next trial, which starts with a random drop in the area
+    and a new estimate."""
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    sup = runner.supervisor
+    area = sup.platform.drop_area.model_copy(update={"x": (0.30, 0.36)})
+    sup.platform = sup.platform.model_copy(update={"drop_area": area})
+    rec, _ = run_one(runner)
+    assert (rec["outcome"], rec["reason"]) == ("s", "success") and "drop" in rec["path"]
+    assert "outside" in sup.check_placement(np.random.default_rng(0))
+    assert runner.relocate
+    drops = []
+    drop = sup.drop_object_randomly
+
+    def spy(rng):
+        drops.append(drop(rng))
+        return drops[-1]
+
+    monkeypatch.setattr(sup, "drop_object_randomly", spy)
+    rec, _ = run_one(runner, seed=2)
+    assert len(drops) == 1 and drops[0].ok
+    centre = drops[0].object_pose.apply(runner.obj.mesh.centroid)
+    assert 0.30 <= centre[0] <= 0.36
+    assert rec["path"][0] == "estimate_pose"
+
+
+def test_an_object_dropped_in_the_area_stays_where_it_lands(tmp_path, config):
+    """The same trial with the area as configured: nothing to move."""
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    rec, _ = run_one(runner)
+    assert rec["outcome"] == "s" and "drop" in rec["path"]
+    assert runner.supervisor.check_placement(np.random.default_rng(0)) == ()
+    assert not runner.relocate
+
+
+def test_the_supervisor_moves_an_object_out_of_reach_after_a_streak_of_no_ik(
+    tmp_path, config, monkeypatch
+):
+    """Grasps the arm cannot reach (1.5 m beyond the object): trials in a row end no_ik and
+    leave the object where it is; after MAX_NO_IK_STREAK of them the supervisor moves it (out
+    of reach), says so in the record, and the streak starts over."""
+    from graspexp import supervisor as supervisor_module
+
+    monkeypatch.setattr(supervisor_module, "MAX_NO_IK_STREAK", 3)
+    runner = staged(tmp_path, config, [1.5, 0.0, 0.019])
+    recs = []
+    for seed in range(3):
+        recs.append(run_one(runner, seed)[0])
+        assert runner.relocate == (seed == 2)
+    assert [r["reason"] for r in recs] == ["no_ik"] * 3
+    assert "supervisor_moves_object" not in recs[0] and "supervisor_moves_object" not in recs[1]
+    assert recs[2]["supervisor_moves_object"] == "out of reach"
+    assert runner.relocate and runner.supervisor.no_ik_streak == 0

@@ -24,18 +24,19 @@ def setup(request):
     from graspexp.objects import load_object
     from graspexp.robot import Robot
     from graspexp.scene import build_scene
+    from graspexp.supervisor import Supervisor
     from graspexp.vision.perception import Perception
 
     obj = load_object(request.param)
     scene = build_scene(obj)
     perception = Perception(obj, scene)  # cached visual models (assets/objects/visual/)
     perception.estimator  # noqa: B018 (loads the view-aware model)
-    yield obj, scene, Robot(scene), perception
+    yield obj, scene, Supervisor(scene, Robot(scene, rng=np.random.default_rng(0))), perception
     perception.close()
     scene.close()
 
 
-def _rest(scene, robot, stable_pose, yaw, xy):
+def _rest(scene, supervisor, stable_pose, yaw, xy):
     """The object settled from a resting pose turned by yaw (rad) at xy (m)."""
     qz = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), yaw)
     q = se3.quat_mul(qz, stable_pose.quaternion)
@@ -43,18 +44,18 @@ def _rest(scene, robot, stable_pose, yaw, xy):
     p[:2] += xy
     p[2] += 0.002
     scene.set_object_pose(se3.Pose(p, q))
-    robot.settle(1.5)
+    supervisor.settle(1.5)
     return scene.object_pose()
 
 
 def test_pose_estimation_recovers_resting_poses(setup):
-    obj, scene, robot, perception = setup
+    obj, scene, supervisor, perception = setup
     stable = perception.estimator.vm.stable
     rng = np.random.default_rng(7)
     cases = [(0, 0.4, (0.40, 0.08)), (0, 2.5, (0.52, -0.12)), (1, 4.0, (0.47, 0.02))]
     errors = []
     for k, yaw, xy in cases:
-        truth = _rest(scene, robot, stable[k][0], yaw, np.array(xy))
+        truth = _rest(scene, supervisor, stable[k][0], yaw, np.array(xy))
         est = perception.estimate(rng=rng)
         assert est.pose is not None and set(est.timing) == {"render", "extract", "pose"}
         ep, er = pose_error(est.pose, truth, obj.symmetries)
@@ -66,7 +67,7 @@ def test_pose_estimation_recovers_resting_poses(setup):
 
 
 def test_view_without_the_object_reports_failure(setup):
-    _obj, scene, _robot, perception = setup
+    _obj, scene, _supervisor, perception = setup
     scene.set_object_pose(se3.Pose(np.array([3.0, 3.0, -1.0]), np.array([1.0, 0, 0, 0])))
     est = perception.estimate()
     assert not est.ok and est.reason
@@ -74,7 +75,7 @@ def test_view_without_the_object_reports_failure(setup):
 
 def test_visible_model_depends_on_the_side_seen(setup):
     """A resting pose and its flip see different model edges (the view-aware model)."""
-    _obj, _scene, _robot, perception = setup
+    _obj, _scene, _supervisor, perception = setup
     est = perception.estimator
     up = se3.Pose(np.array([0.45, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0]))
     down = se3.Pose(np.array([0.45, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0]))
@@ -117,9 +118,9 @@ def test_summary_counts_failures_and_percentiles():
 @pytest.mark.parametrize("with_images", [True, False])
 def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images):
     """The kept hypotheses refined and scored together end where each refined alone ends."""
-    _obj, scene, robot, perception = setup
+    _obj, scene, supervisor, perception = setup
     est = perception.estimator
-    _rest(scene, robot, est.vm.stable[0][0], 1.0, np.array([0.45, 0.03]))
+    _rest(scene, supervisor, est.vm.stable[0][0], 1.0, np.array([0.45, 0.03]))
     view, _t = perception.look()
     near, images = est._prepare(view.descriptors, view.edges, np.random.default_rng(0))
     images = images if with_images else None
@@ -164,7 +165,7 @@ def test_peak_bins_is_the_dense_histograms_argmax():
 
 def test_stacked_tree_finds_the_nearest_visible_descriptor(setup):
     """The one-query nearest visible model descriptor equals a brute-force search per view."""
-    _obj, _scene, _robot, perception = setup
+    _obj, _scene, _supervisor, perception = setup
     est = perception.estimator
     rng = np.random.default_rng(3)
     model = est.model.positions
@@ -186,9 +187,9 @@ def test_a_pushed_object_is_tracked_from_the_prior_and_a_wrong_prior_falls_back(
     """After a small push the refined prior is the estimate (`tracked`), as accurate as the
     full search; a prior far from the object, or one that scored much better than anything
     the new view can give, is not taken, and the full search still finds the pose."""
-    obj, scene, robot, perception = setup
+    obj, scene, supervisor, perception = setup
     stable = perception.estimator.vm.stable
-    truth0 = _rest(scene, robot, stable[0][0], 1.0, np.array([0.45, 0.05]))
+    truth0 = _rest(scene, supervisor, stable[0][0], 1.0, np.array([0.45, 0.05]))
     e0 = perception.estimate(rng=np.random.default_rng(0))
     assert e0.ok and not e0.tracked
     # A push: 6 mm and 3 degrees about the vertical.
@@ -225,11 +226,11 @@ def test_the_yaw_search_turns_a_round_object_about_its_axis(setup):
     """A pose off by a few degrees of yaw about the object's own axis (the pan's disk, the
     basket) is turned back by the yaw search, which also pivots about the object frame's
     origin; about the visible centroid alone, the turn would move the round part away."""
-    obj, scene, robot, perception = setup
+    obj, scene, supervisor, perception = setup
     if obj.name == "knife":
         pytest.skip("the knife is not round about its frame's origin")
     est = perception.estimator
-    truth = _rest(scene, robot, est.vm.stable[0][0], 2.0, np.array([0.45, -0.10]))
+    truth = _rest(scene, supervisor, est.vm.stable[0][0], 2.0, np.array([0.45, -0.10]))
     view, _t = perception.look()
     _near, images = est._prepare(view.descriptors, view.edges, np.random.default_rng(0))
     off = np.radians(6.0)

@@ -1,5 +1,9 @@
 """`graspexp perceive`: drop the object many times, estimate its pose each time and measure the
-error against the simulator's ground truth (which the estimate never sees)."""
+error against the simulator's ground truth (which the estimate never sees).
+
+This is the supervisor's side of perception, not part of it: it uses the supervisor
+(graspexp/supervisor.py) for the drops and the truth, and no module of perception imports it
+(tests/test_architecture.py)."""
 
 from __future__ import annotations
 
@@ -39,7 +43,7 @@ def summarize(errors: list[tuple[bool, float, float]], drops: int) -> dict:
 def perceive(
     name: str, drops: int = 20, seed: int = 0, out: str | Path | None = None
 ) -> tuple[dict, list[str]]:
-    """Drop object `name` `drops` times (platform random drop), estimate its pose from one
+    """Drop object `name` `drops` times (the supervisor's random drop), estimate its pose from one
     stereo view each time; returns the summary and one line per drop. With `out`, writes
     `drop_<i>_left.png`/`_right.png` (edges in yellow, the aligned visible model in green,
     red when the estimate failed) and `perceive.json`."""
@@ -49,6 +53,7 @@ def perceive(
     from graspexp.objects import load_object
     from graspexp.robot import Robot
     from graspexp.scene import build_scene
+    from graspexp.supervisor import Supervisor
     from graspexp.vision.perception import Perception
     from graspexp.vision.pictures import overlay
 
@@ -56,8 +61,8 @@ def perceive(
         raise GraspexpError(f"--drops must be at least 1, got {drops}")
     obj = load_object(name)
     scene = build_scene(obj)
-    robot = Robot(scene)
     rng = np.random.default_rng(seed)
+    supervisor = Supervisor(scene, Robot(scene, rng=rng))
     outdir = Path(out) if out is not None else None
     if outdir is not None:
         outdir.mkdir(parents=True, exist_ok=True)
@@ -65,10 +70,10 @@ def perceive(
     timings: dict[str, list[float]] = {"render": [], "extract": [], "pose": []}
     with Perception(obj, scene) as perception:
         for i in range(drops):
-            placed = robot.drop_object_randomly(rng)
+            placed = supervisor.drop_object_randomly(rng)
             view, timing = perception.look()
             est = perception.estimate_view(view, rng).with_timing(**timing)
-            truth = scene.object_pose()  # ground truth: for the error only
+            truth = supervisor.object_pose()  # for the error only
             for k in timings:
                 timings[k].append(est.timing[k])
             if est.pose is not None:

@@ -1,0 +1,282 @@
+"""The paper's human supervisor: everything that reads the simulator's ground truth to act or to
+judge.
+
+The supervisor drops the object at random poses (again, until it rests in the drop area, in
+view of both cameras and within the arm's reach), says when the object has come to rest,
+watches each approach for a collision the F/T sensor missed (the object knocked, an arm part
+touching it), and moves the object when the robot has gone too long without an executable
+grasp (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). Its ground truth is the object's true pose and
+velocity and the true contacts of the robot's geoms.
+
+The trial (graspexp/trial.py) runs it beside the robot and logs what it reads; nothing of it
+reaches the robot (graspexp/robot.py, graspexp/kinematics.py), perception (graspexp/vision/),
+the density or the planner, which neither import this module nor read the truth themselves
+(tests/test_architecture.py).
+
+Frames and units: world z up, metres, radians, seconds, newtons. Quaternions (w, x, y, z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from graspexp.errors import PlanningError
+from graspexp.kinematics import TOP_DOWN
+from graspexp.robot import Robot
+from graspexp.scene import Scene
+from graspexp.se3 import Pose, quat_angle, random_quaternions
+
+#: A grasp on an object lying still that moves it more than this before the fingers close was a
+#: collision (the supervisor saw the gripper knock the object).
+SUPERVISOR_SHIFT_M = 0.010
+SUPERVISOR_TURN_RAD = np.radians(8.0)
+#: After this many trials in a row without an inverse-kinematics solution the supervisor moves
+#: the object (it lies out of the arm's reach for the density's grasps).
+MAX_NO_IK_STREAK = 25
+#: After this many trials in a row in which no grasp was executed (each was out of reach or
+#: rejected by the planner) the supervisor moves the object: it lies where the density offers
+#: no grasp the robot can try, and nothing else would ever move it. (In the pan's initial row
+#: about one trial in nine executes a grasp, so 200 idle trials in a row do not happen by
+#: chance in a pose that has executable grasps.)
+MAX_IDLE_STREAK = 200
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A ground-truth contact of a robot geom with the floor or the object: geom names, world
+    position (3,) m, normal force N."""
+
+    robot_geom: str
+    other_geom: str
+    position: np.ndarray
+    normal_force: float
+
+
+@dataclass(frozen=True)
+class SettleResult:
+    """settled: the object came to rest within max_time; time (s) it took; its final true pose
+    (object_to_world)."""
+
+    settled: bool
+    time: float
+    object_pose: Pose
+
+
+@dataclass(frozen=True)
+class PlacementResult:
+    """A random drop: attempts made, whether the final pose is usable, the final true pose
+    (object_to_world), and why the last attempt failed."""
+
+    ok: bool
+    attempts: int
+    object_pose: Pose
+    reasons: tuple[str, ...]
+
+
+def robot_contacts(scene: Scene, *, include_pads_on_object: bool = False) -> list[Contact]:
+    """Ground-truth contacts of arm/gripper geoms with the floor or the object (never the
+    robot's collision detection, which is the F/T sensor's). Finger pads touching the object
+    are left out unless asked for."""
+    m, d, ids = scene.model, scene.data, scene.ids
+    robot = set(int(g) for g in ids.robot_geoms)
+    pads = set(int(g) for g in ids.pad_geoms)
+    world = {ids.floor_geom, *(int(g) for g in ids.object_geoms)}
+    objects = set(int(g) for g in ids.object_geoms)
+    out = []
+    frc = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 in robot and g2 in world:
+            rg, og = g1, g2
+        elif g2 in robot and g1 in world:
+            rg, og = g2, g1
+        else:
+            continue
+        if not include_pads_on_object and rg in pads and og in objects:
+            continue
+        mujoco.mj_contactForce(m, d, i, frc)
+        out.append(Contact(m.geom(rg).name, m.geom(og).name, np.array(c.pos), float(frc[0])))
+    return out
+
+
+class Supervisor:
+    """The supervisor of one robot's trials in `scene` (with the robot's platform config).
+
+    It commands the robot only to park it before a drop, and uses its kinematics to judge
+    whether a pose is within reach. `no_ik_streak` and `idle_streak` count the trials in a
+    row without an IK solution and without an executed grasp (see `count_trial`).
+    """
+
+    def __init__(self, scene: Scene, robot: Robot) -> None:
+        self.scene = scene
+        self.robot = robot
+        self.platform = robot.platform
+        self.no_ik_streak = 0
+        self.idle_streak = 0
+
+    # -- what the supervisor sees ------------------------------------------------------------
+
+    def object_pose(self) -> Pose:
+        """The object's true object_to_world."""
+        return self.scene.object_pose()
+
+    def contacts(self, *, include_pads_on_object: bool = False) -> list[Contact]:
+        """The robot's true contacts with the floor and the object (see `robot_contacts`)."""
+        return robot_contacts(self.scene, include_pads_on_object=include_pads_on_object)
+
+    def settle(self, max_time: float | None = None) -> SettleResult:
+        """Step the physics (the robot holding its targets) until the object is at rest (speed
+        below `drop_area.settle_speed` m/s, angular speed x 0.1 m likewise, for
+        `settle_window` s) or `max_time` s (default `drop_area.settle_time`) have passed."""
+        da = self.platform.drop_area
+        max_time = da.settle_time if max_time is None else max_time
+        m, d = self.scene.model, self.scene.data
+        dof = self.scene.ids.object_dof
+        dt = float(m.opt.timestep)
+        t0 = float(d.time)
+        if dof < 0:
+            return SettleResult(True, 0.0, self.scene.object_pose())
+        steps = 10
+        need = max(1, int(np.ceil(da.settle_window / (steps * dt))))
+        lim2 = da.settle_speed**2
+        calm = 0
+        n = int(np.ceil(max_time / (steps * dt)))
+        qvel = d.qvel
+        for _ in range(n):
+            mujoco.mj_step(m, d, steps)
+            v = qvel[dof : dof + 6]
+            speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+            spin2 = 0.01 * (v[3] * v[3] + v[4] * v[4] + v[5] * v[5])
+            calm = calm + 1 if speed2 < lim2 and spin2 < lim2 else 0
+            if calm >= need:
+                return SettleResult(True, float(d.time) - t0, self.scene.object_pose())
+        return SettleResult(False, float(d.time) - t0, self.scene.object_pose())
+
+    # -- placing the object ------------------------------------------------------------------
+
+    def reachable(self, point: np.ndarray, rng: np.random.Generator) -> bool:
+        """Whether a top-down TCP 2 cm above the floor at point's (x, y) (world, m) has an IK
+        solution (`rng` seeds the IK of an arm without a closed form)."""
+        target = Pose(np.array([point[0], point[1], 0.02]), TOP_DOWN)
+        home = np.asarray(self.platform.arm.home)
+        return self.robot.kin.solve(target, home, rng, seeds=4) is not None
+
+    def in_view(self, points: np.ndarray, margin: float = 4.0) -> bool:
+        """Whether world points (n, 3) project inside both stereo images (pixels of margin)."""
+        cams = self.platform.cameras
+        for name in ("stereo_left", "stereo_right"):
+            uv, z = self.scene.project(name, points)
+            if np.any(z <= 0.0):
+                return False
+            if np.any(uv < margin) or np.any(uv[:, 0] > cams.width - 1 - margin):
+                return False
+            if np.any(uv[:, 1] > cams.height - 1 - margin):
+                return False
+        return True
+
+    def object_points(self) -> np.ndarray:
+        """Corners (8, 3) of the object's bounding box, in the world (at its true pose)."""
+        obj = self.scene.obj
+        if obj is None:
+            raise PlanningError("the scene has no object")
+        lo, hi = obj.mesh.bounds
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        return self.scene.object_pose().apply(corners)
+
+    def check_placement(self, rng: np.random.Generator) -> tuple[str, ...]:
+        """Why the object's current pose is unusable (empty when it is fine): 'outside' the
+        drop area, 'out_of_view' of a stereo camera, 'out_of_reach' of the arm (`rng`: see
+        `reachable`)."""
+        da = self.platform.drop_area
+        pose = self.scene.object_pose()
+        centre = pose.apply(np.asarray(self.scene.obj.mesh.centroid))
+        reasons = []
+        if not (da.x[0] <= centre[0] <= da.x[1] and da.y[0] <= centre[1] <= da.y[1]):
+            reasons.append("outside")
+        if not self.in_view(self.object_points()):
+            reasons.append("out_of_view")
+        if not reasons and not self.reachable(centre, rng):
+            reasons.append("out_of_reach")
+        return tuple(reasons)
+
+    def drop_object_randomly(self, rng: np.random.Generator) -> PlacementResult:
+        """Let the object fall from a random pose above a random point of the drop area (arm
+        parked) until it rests at a usable pose (`check_placement`); retries up to
+        `drop_area.max_attempts`. Release poses where the object would touch the parked arm
+        are drawn again."""
+        da = self.platform.drop_area
+        park = np.asarray(self.platform.arm.park, dtype=float)
+        if np.max(np.abs(self.scene.arm_q() - park)) > 1e-2:
+            self.robot.park()
+        reasons: tuple[str, ...] = ()
+        for attempt in range(1, da.max_attempts + 1):
+            for _draw in range(100):
+                position = np.array(
+                    [rng.uniform(*da.x), rng.uniform(*da.y), rng.uniform(*da.release_height)]
+                )
+                quat = random_quaternions(1, rng)[0]
+                # Release the object's centroid (not its origin) above the chosen point.
+                centroid = np.asarray(self.scene.obj.mesh.centroid)
+                offset = Pose(np.zeros(3), quat).apply(centroid)
+                self.scene.set_object_pose(Pose(position - offset, quat))  # and mj_forward
+                if not robot_contacts(self.scene, include_pads_on_object=True):
+                    break
+            else:
+                raise PlanningError("no release pose of the drop area clears the parked arm")
+            settled = self.settle()
+            reasons = () if settled.settled else ("not_settled",)
+            reasons = reasons + self.check_placement(rng)
+            if not reasons:
+                return PlacementResult(True, attempt, settled.object_pose, ())
+        return PlacementResult(False, da.max_attempts, self.scene.object_pose(), reasons)
+
+    # -- judging the trial -------------------------------------------------------------------
+
+    def saw_collision(self, object_before: Pose | None) -> dict | None:
+        """A collision as the human supervisor sees it once the gripper is at the grasp: the
+        object was knocked (moved more than SUPERVISOR_SHIFT_M or turned more than
+        SUPERVISOR_TURN_RAD since `object_before`, its true pose before the approach), or an
+        arm or gripper part other than the pads touches it, or a part other than a finger
+        touches the floor (fingertips may dip into the foam, paper §5.1). The event for the
+        record, {'moved': bool, 'contacts': sorted 'robot_geom/other_geom'}, or None."""
+        now = self.scene.object_pose()
+        moved = object_before is not None and (
+            np.linalg.norm(now.position - object_before.position) > SUPERVISOR_SHIFT_M
+            or float(quat_angle(now.quaternion, object_before.quaternion)) > SUPERVISOR_TURN_RAD
+        )
+        touching = [
+            c
+            for c in robot_contacts(self.scene)
+            if c.other_geom != "floor" or "finger" not in c.robot_geom
+        ]
+        if moved or touching:
+            return {
+                "moved": bool(moved),
+                "contacts": sorted({f"{c.robot_geom}/{c.other_geom}" for c in touching}),
+            }
+        return None
+
+    def count_trial(self, outcome: str, reason: str, *, relocating: bool) -> str | None:
+        """Count a finished trial (its outcome class and reason) in the streaks, and say why
+        the supervisor moves the object before the next trial because of them: 'out of reach'
+        after MAX_NO_IK_STREAK trials in a row without an IK solution, 'no executable grasp'
+        after MAX_IDLE_STREAK in a row with no grasp executed (rejected by the planner, E_p,
+        or out of reach); None otherwise, and when the object is moved anyway (`relocating`).
+        The streaks start over whenever the object is moved."""
+        self.no_ik_streak = self.no_ik_streak + 1 if reason == "no_ik" else 0
+        idle = outcome == "e_p" or reason == "no_ik"
+        self.idle_streak = self.idle_streak + 1 if idle else 0
+        why = None
+        if not relocating and self.no_ik_streak >= MAX_NO_IK_STREAK:
+            why = "out of reach"
+        elif not relocating and self.idle_streak >= MAX_IDLE_STREAK:
+            why = "no executable grasp"
+        if relocating or why is not None:
+            self.no_ik_streak = self.idle_streak = 0
+        return why

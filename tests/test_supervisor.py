@@ -1,0 +1,203 @@
+"""The supervisor: random drops and the placement checks, the wait for the object to settle,
+collisions the F/T sensor missed, and the streak rules that move the object."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graspexp import supervisor as supervisor_module
+from graspexp.errors import PlanningError
+from graspexp.robot import Robot
+from graspexp.scene import build_scene
+from graspexp.se3 import Pose, axis_angle_to_quat, quat_rotate
+from graspexp.supervisor import (
+    MAX_IDLE_STREAK,
+    MAX_NO_IK_STREAK,
+    SUPERVISOR_SHIFT_M,
+    SUPERVISOR_TURN_RAD,
+    Supervisor,
+    robot_contacts,
+)
+
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+PAN_AT = Pose(np.array([0.45, -0.05, 0.0]), IDENTITY)
+
+
+@pytest.fixture(scope="module")
+def scene(pan, platform):
+    return build_scene(pan, platform)
+
+
+@pytest.fixture()
+def supervisor(scene):
+    """The arm at home, the pan lying face up at (0.45, -0.05) with its handle along +y."""
+    scene.reset(arm_q=np.asarray(scene.platform.arm.home), object_pose=PAN_AT)
+    robot = Robot(scene, rng=np.random.default_rng(0))
+    robot.hold(0.3)
+    return Supervisor(scene, robot)
+
+
+# -- drops ------------------------------------------------------------------------------------
+
+
+def test_a_dropped_object_settles_within_seconds(supervisor):
+    robot = supervisor.robot
+    rng = np.random.default_rng(7)
+    robot.park()
+    placed = supervisor.drop_object_randomly(rng)
+    assert placed.ok and placed.attempts <= supervisor.platform.drop_area.max_attempts
+    pose = placed.object_pose
+    da = supervisor.platform.drop_area
+    centre = pose.apply(supervisor.scene.obj.mesh.centroid)
+    assert da.x[0] <= centre[0] <= da.x[1] and da.y[0] <= centre[1] <= da.y[1]
+    assert supervisor.in_view(supervisor.object_points())
+    # At rest: another second changes nothing.
+    robot.hold(1.0)
+    assert np.linalg.norm(supervisor.scene.object_pose().position - pose.position) < 2e-3
+
+
+def test_the_supervisor_never_releases_the_object_onto_the_parked_arm(supervisor, monkeypatch):
+    """Every release that is let fall starts clear of the parked arm; a drop area whose every
+    release pose touches the gripper is refused with a clear error."""
+    supervisor.robot.park()
+    touching = []
+    original = supervisor_module.robot_contacts
+
+    def spy(scene, **kw):
+        hit = original(scene, **kw)
+        touching.append(bool(hit))
+        return hit
+
+    monkeypatch.setattr(supervisor_module, "robot_contacts", spy)
+    settle = supervisor.settle
+    released_clear = []
+
+    def settle_spy(*a, **kw):
+        released_clear.append(not touching[-1])
+        return settle(*a, **kw)
+
+    monkeypatch.setattr(supervisor, "settle", settle_spy)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        supervisor.drop_object_randomly(rng)
+    assert released_clear and all(released_clear)
+    # A drop area reduced to the point under the parked TCP, at the fingers' height.
+    platform = supervisor.platform
+    tcp = supervisor.robot.kin.fk(np.asarray(platform.arm.park)).position
+    da = platform.drop_area.model_copy(
+        update={"x": (tcp[0], tcp[0]), "y": (tcp[1], tcp[1]), "release_height": (tcp[2],) * 2}
+    )
+    monkeypatch.setattr(supervisor, "platform", platform.model_copy(update={"drop_area": da}))
+    with pytest.raises(PlanningError, match="clears the parked arm"):
+        supervisor.drop_object_randomly(rng)
+
+
+def test_drops_land_in_varied_poses_pan_both_faces_up(supervisor):
+    rng = np.random.default_rng(11)
+    supervisor.robot.park()
+    normals_z = []
+    yaws = []
+    for _ in range(16):
+        placed = supervisor.drop_object_randomly(rng)
+        assert placed.ok
+        q = placed.object_pose.quaternion
+        normals_z.append(quat_rotate(q, np.array([0.0, 0.0, 1.0]))[2])
+        handle = quat_rotate(q, np.array([0.0, 1.0, 0.0]))
+        yaws.append(np.arctan2(handle[1], handle[0]))
+    normals_z = np.array(normals_z)
+    assert np.any(normals_z > 0.9) and np.any(normals_z < -0.9)
+    assert np.std(np.unwrap(np.sort(yaws))) > 0.5
+
+
+def test_a_drop_that_lands_unusable_is_dropped_again(supervisor, monkeypatch):
+    """A drop whose resting pose `check_placement` rejects is retried; the placement reports
+    the attempts and, when every attempt fails, the last reasons."""
+    rng = np.random.default_rng(3)
+    supervisor.robot.park()
+    verdicts = iter([("out_of_view",), ("outside", "out_of_view"), ()])
+    monkeypatch.setattr(supervisor, "check_placement", lambda rng: next(verdicts))
+    placed = supervisor.drop_object_randomly(rng)
+    assert placed.ok and placed.attempts == 3 and placed.reasons == ()
+    monkeypatch.setattr(supervisor, "check_placement", lambda rng: ("out_of_reach",))
+    placed = supervisor.drop_object_randomly(rng)
+    assert not placed.ok and placed.attempts == supervisor.platform.drop_area.max_attempts
+    assert placed.reasons == ("out_of_reach",)
+
+
+def test_check_placement_names_what_is_wrong(supervisor):
+    """The pan at rest in the drop area is fine; beyond the area's far edge it is 'outside',
+    and beyond the cameras' view 'out_of_view' as well."""
+    rng = np.random.default_rng(0)
+    assert supervisor.check_placement(rng) == ()
+    da = supervisor.platform.drop_area
+    supervisor.scene.set_object_pose(Pose(np.array([da.x[1] + 0.05, -0.05, 0.0]), IDENTITY))
+    assert supervisor.check_placement(rng)[0] == "outside"
+    supervisor.scene.set_object_pose(Pose(np.array([1.5, 0.0, 0.0]), IDENTITY))
+    assert supervisor.check_placement(rng) == ("outside", "out_of_view")
+    assert supervisor.reachable(np.array([0.45, 0.0, 0.0]), rng)
+    assert not supervisor.reachable(np.array([1.5, 0.0, 0.0]), rng)
+
+
+# -- collisions the F/T sensor missed ---------------------------------------------------------
+
+
+def test_the_supervisor_sees_a_knocked_object(supervisor):
+    """Moved beyond SUPERVISOR_SHIFT_M or turned beyond SUPERVISOR_TURN_RAD since the approach
+    began is a collision; less is not."""
+    now = supervisor.object_pose()
+    assert supervisor.saw_collision(now) is None
+    assert supervisor.saw_collision(None) is None
+    near = Pose(now.position + np.array([0.8 * SUPERVISOR_SHIFT_M, 0.0, 0.0]), now.quaternion)
+    assert supervisor.saw_collision(near) is None
+    far = Pose(now.position + np.array([1.2 * SUPERVISOR_SHIFT_M, 0.0, 0.0]), now.quaternion)
+    assert supervisor.saw_collision(far) == {"moved": True, "contacts": []}
+    turn = axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), 1.2 * SUPERVISOR_TURN_RAD)
+    assert supervisor.saw_collision(Pose(now.position, turn)) == {"moved": True, "contacts": []}
+
+
+def test_the_supervisor_sees_an_arm_part_touching_the_object(supervisor):
+    """The pan's disk placed up against the fingertips: the finger plates (not only the pads)
+    touch it, and the supervisor names those contacts."""
+    scene = supervisor.scene
+    tcp = scene.tcp_pose().position
+    scene.set_object_pose(Pose(tcp + np.array([0.0, 0.0, -0.01]), IDENTITY))
+    contacts = robot_contacts(scene)
+    assert contacts and all(c.other_geom.startswith("object_") for c in contacts)
+    assert all("pad" not in c.robot_geom for c in contacts)
+    seen = supervisor.saw_collision(supervisor.object_pose())
+    assert seen is not None and not seen["moved"]
+    assert seen["contacts"] == sorted({f"{c.robot_geom}/{c.other_geom}" for c in contacts})
+
+
+# -- the streak rules -------------------------------------------------------------------------
+
+
+def test_no_ik_trials_in_a_row_make_the_supervisor_move_the_object(supervisor):
+    for _ in range(MAX_NO_IK_STREAK - 1):
+        assert supervisor.count_trial("ignored", "no_ik", relocating=False) is None
+    assert supervisor.count_trial("ignored", "no_ik", relocating=False) == "out of reach"
+    assert supervisor.no_ik_streak == supervisor.idle_streak == 0
+    # Broken by any other trial.
+    for _ in range(MAX_NO_IK_STREAK - 1):
+        supervisor.count_trial("ignored", "no_ik", relocating=False)
+    assert supervisor.count_trial("e_r", "void_grasp", relocating=False) is None
+    assert supervisor.no_ik_streak == 0
+    assert supervisor.count_trial("ignored", "no_ik", relocating=False) is None
+
+
+def test_idle_trials_in_a_row_make_the_supervisor_move_the_object(supervisor):
+    """Planner rejections and no-IK trials both count as idle; a moved object restarts both
+    streaks, and an object moved anyway is not moved for the streaks too."""
+    for i in range(MAX_IDLE_STREAK - 1):
+        reason = "no_ik" if i % 2 else "planner_no_path"
+        outcome = "ignored" if i % 2 else "e_p"
+        assert supervisor.count_trial(outcome, reason, relocating=False) is None
+    assert supervisor.idle_streak == MAX_IDLE_STREAK - 1
+    assert supervisor.count_trial("e_p", "planner_no_path", relocating=True) is None
+    assert supervisor.idle_streak == 0
+    for _ in range(MAX_IDLE_STREAK - 1):
+        supervisor.count_trial("e_p", "planner_collision_floor", relocating=False)
+    why = supervisor.count_trial("e_p", "planner_collision_floor", relocating=False)
+    assert why == "no executable grasp"
+    assert supervisor.idle_streak == 0
