@@ -75,12 +75,7 @@ def _measure(spec: experiment.RunSpec, label: str, goal: str) -> None:
 
 
 def main() -> None:
-    cfg, platform, fsm = load_experiment()
-    config = {
-        "experiment": cfg.model_dump(mode="json"),
-        "platform": platform.model_dump(mode="json"),
-        "fsm": str(fsm),
-    }
+    config = load_experiment()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         density = experiment.density_path(root, "initial")

@@ -529,9 +529,26 @@ class ExperimentConfig(Frozen):
     log: LogSection = LogSection()
 
 
+class RunConfig(Frozen):
+    """What a run carries to its workers: the experiment config, its platform, and the FSM
+    table's path. It travels as this frozen model (pickled to worker processes), never as a
+    dict; `to_json` is the form the run's log header stores."""
+
+    experiment: ExperimentConfig
+    platform: PlatformConfig
+    fsm: Path
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "experiment": self.experiment.model_dump(mode="json"),
+            "platform": self.platform.model_dump(mode="json"),
+            "fsm": str(self.fsm),
+        }
+
+
 def load_experiment(
     path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
-) -> tuple[ExperimentConfig, PlatformConfig, Path]:
+) -> RunConfig:
     """The experiment config, its platform config, and the FSM table's path.
 
     Overrides `platform.a.b=v` go to the platform file; the others to the experiment file.
@@ -545,7 +562,7 @@ def load_experiment(
     fsm_path = (path.parent / cfg.fsm).resolve()
     if not fsm_path.is_file():
         raise ConfigError(f"{path}: fsm: {cfg.fsm!r} not found")
-    return cfg, load_platform(platform_path, theirs), fsm_path
+    return RunConfig(experiment=cfg, platform=load_platform(platform_path, theirs), fsm=fsm_path)
 
 
 # --------------------------------------------------------------------------- reproduce

@@ -24,18 +24,19 @@ import sys
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
 from graspexp import report
-from graspexp.config import DensitySection, PlatformConfig, load_experiment
+from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.log import RunLog, TrialLog, scan
 from graspexp.objects import load_object, object_config_path
+from graspexp.records import MODES, Timing, TrialRecord
 from graspexp.scene import build_scene
 from graspexp.se3 import quat_conj, quat_mul, quat_rotate
 from graspexp.trial import make_runner
@@ -76,12 +77,12 @@ class RunSpec:
     max_trials: int
     successes: int | None = None
     trials: int | None = None
-    config: dict = field(default_factory=dict)
+    config: RunConfig = field(default_factory=load_experiment)
     runner: Callable[[RunSpec, int], TrialRunner] = make_runner
 
     def __post_init__(self) -> None:
-        if self.mode not in report.MODES:
-            raise ConfigError(f"mode {self.mode!r}: expected one of {', '.join(report.MODES)}")
+        if self.mode not in MODES:
+            raise ConfigError(f"mode {self.mode!r}: expected one of {', '.join(MODES)}")
         if (self.successes is None) == (self.trials is None):
             raise ConfigError("a run needs exactly one quota: successes or trials")
         quota = self.successes if self.successes is not None else self.trials
@@ -118,7 +119,7 @@ class RunSpec:
             "quota": {"successes": self.successes, "trials": self.trials},
             "max_trials": self.max_trials,
             "density": None if self.density_path is None else str(self.density_path),
-            "config": self.config,
+            "config": self.config.to_json(),
         }
 
 
@@ -141,10 +142,10 @@ class ChainState:
     successes: int = 0
     counted: int = 0
 
-    def add(self, record: dict) -> None:
+    def add(self, record: TrialRecord) -> None:
         self.trials += 1
-        self.successes += record["outcome"] == "s"
-        self.counted += record["outcome"] in ("s", "e_r", "e_p")
+        self.successes += record.outcome == "s"
+        self.counted += record.counted
 
 
 def _chain_done(spec: RunSpec, w: int, st: ChainState) -> bool:
@@ -164,9 +165,10 @@ def _run_chain(spec: RunSpec, w: int, st: ChainState, emit: Callable[[TrialLog, 
             seed = trial_seed(spec.seed, w, st.trials)
             tlog = TrialLog(trial=0)
             t0 = time.perf_counter()
-            record = dict(runner.run(tlog, seed))
-            record.setdefault("wall_s", time.perf_counter() - t0)
-            record.update(mode=spec.mode, seed=seed, worker=w, worker_trial=st.trials)
+            record = replace(
+                runner.run(tlog, seed), wall_s=time.perf_counter() - t0, mode=spec.mode,
+                seed=seed, worker=w, worker_trial=st.trials,
+            )  # fmt: skip
             emit(tlog, record)
             st.add(record)
     finally:
@@ -175,7 +177,7 @@ def _run_chain(spec: RunSpec, w: int, st: ChainState, emit: Callable[[TrialLog, 
 
 
 def _worker_main(spec: RunSpec, w: int, st: ChainState, queue, parent: int) -> None:
-    def emit(tlog: TrialLog, record: dict) -> None:
+    def emit(tlog: TrialLog, record: TrialRecord) -> None:
         if os.getppid() != parent:  # the main process died (killed): nobody logs our trials
             os._exit(1)
         queue.put(("trial", w, tlog, record))
@@ -200,7 +202,7 @@ def _renumber(tlog: TrialLog, index: int) -> TrialLog:
 class _Progress:
     """A rich progress bar with the running counts and rates (quiet when not on a terminal)."""
 
-    def __init__(self, spec: RunSpec, records: list[dict], enabled: bool):
+    def __init__(self, spec: RunSpec, records: list[TrialRecord], enabled: bool):
         self.spec = spec
         self.counts = report.Counts.of(records)
         self.t0 = time.perf_counter()
@@ -244,8 +246,8 @@ class _Progress:
             f"r_rp {f(c.r_rp)} r_r {f(c.r_r)}  {rate:.2f} trials/s"
         )
 
-    def update(self, record: dict) -> None:
-        o = record["outcome"]
+    def update(self, record: TrialRecord) -> None:
+        o = record.outcome
         c = self.counts
         self.counts = report.Counts(
             c.s + (o == "s"), c.e_r + (o == "e_r"), c.e_p + (o == "e_p"),
@@ -298,16 +300,16 @@ def run_with_records(
     with RunLog(spec.log_path, spec.header(), resume=resume) as log:
         chains = [ChainState() for _ in range(spec.workers)]
         for rec in log.trials:
-            w = int(rec.get("worker", 0))
+            w = rec.worker
             if not 0 <= w < spec.workers:
                 raise GraspexpError(
-                    f"{spec.log_path}: trial {rec['trial']} came from worker {w}; resume with "
-                    f"--workers {max(r.get('worker', 0) for r in log.trials) + 1} or more"
+                    f"{spec.log_path}: trial {rec.trial} came from worker {w}; resume with "
+                    f"--workers {max(r.worker for r in log.trials) + 1} or more"
                 )
             chains[w].add(rec)
         bar = _Progress(spec, log.trials, sys.stderr.isatty() if progress is None else progress)
 
-        def emit(tlog: TrialLog, record: dict) -> None:
+        def emit(tlog: TrialLog, record: TrialRecord) -> None:
             nonlocal logging_s
             t = time.perf_counter()
             stored = log.write_trial(_renumber(tlog, log.next_trial), record)
@@ -362,19 +364,24 @@ def _run_workers(spec: RunSpec, chains: list[ChainState], emit) -> None:
 
 
 def summarize_run(
-    spec: RunSpec, records: list[dict], *, wall_s: float, session_trials: int, logging_s: float
+    spec: RunSpec,
+    records: list[TrialRecord],
+    *,
+    wall_s: float,
+    session_trials: int,
+    logging_s: float,
 ) -> dict:
     """summary.json: counts and rates from the log's records, and where the time went.
 
     wall_s and trials_per_s describe this session (a resumed run's earlier sessions are in
     the log's trial records: trial_wall_s sums them all); timing sums the trials' own split.
     """
-    sim_s = float(sum(r.get("sim_s") or 0.0 for r in records))
-    timing: dict[str, float] = {}
+    sim_s = float(sum(r.sim_s for r in records))
+    timing = {k.name: 0.0 for k in fields(Timing)}
     for r in records:
-        for k, v in (r.get("timing") or {}).items():
-            timing[k] = timing.get(k, 0.0) + float(v)
-    timing["logging_s"] = timing.get("logging_s", 0.0) + logging_s
+        for k in timing:
+            timing[k] += float(getattr(r.timing, k))
+    timing["logging_s"] = logging_s
     got = report.summarize(records)
     quota_met = got["s"] if spec.successes is not None else got["s"] + got["e_r"] + got["e_p"]
     header = spec.header()
@@ -390,7 +397,7 @@ def summarize_run(
         "trials_per_s": session_trials / wall_s if wall_s > 0 else None,
         "sim_s": sim_s,
         "timing": timing,
-        "trial_wall_s": float(sum(r.get("wall_s") or 0.0 for r in records)),
+        "trial_wall_s": float(sum(r.wall_s for r in records)),
     }
 
 
@@ -412,15 +419,11 @@ def density_path(obj_dir: Path, kind: str) -> Path:
 def _setup(obj: str, config: Path | None, overrides, seed, workers):
 
     object_config_path(obj)  # an unknown object fails here, before anything is written
-    cfg, platform, fsm_path = load_experiment(config, list(overrides))
+    run_config = load_experiment(config, list(overrides))
+    cfg = run_config.experiment
     seed = cfg.seed if seed is None else int(seed)
     workers = cfg.workers if workers is None else int(workers)
-    config_dict = {
-        "experiment": cfg.model_dump(mode="json"),
-        "platform": platform.model_dump(mode="json"),
-        "fsm": str(fsm_path),
-    }
-    return cfg, seed, workers, config_dict
+    return cfg, seed, workers, run_config
 
 
 def _runner(factory: Callable[[RunSpec, int], TrialRunner] | None) -> dict:
@@ -437,7 +440,7 @@ def _finish(summary: dict, spec: RunSpec, **paths: Path) -> dict:
     return summary
 
 
-def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
+def ensure_initial_density(obj: str, path: Path, config: RunConfig, seed: int = 0):
     """The object's initial density h (paper §4.3), loaded from `path` or built and saved there.
 
     Built from the cameras only: the object's visual model (3-D edge descriptors accumulated
@@ -447,16 +450,13 @@ def ensure_initial_density(obj: str, path: Path, config: dict, seed: int = 0):
     if path.is_file():
         return GraspDensity.load(path)
 
-    platform = PlatformConfig.model_validate(config["platform"]) if config else None
-    dens = DensitySection.model_validate(config["experiment"]["density"]) if config else None
-    bandwidths = {}
-    if dens is not None:
-        bandwidths = {
-            "position_bandwidth": dens.position_bandwidth,
-            "orientation_bandwidth": dens.orientation_bandwidth,
-        }
+    dens = config.experiment.density
+    bandwidths = {
+        "position_bandwidth": dens.position_bandwidth,
+        "orientation_bandwidth": dens.orientation_bandwidth,
+    }
     model = load_object(obj)
-    scene = build_scene(model, platform)
+    scene = build_scene(model, config.platform)
     try:
         with Perception(model, scene) as perception:
             h = perception.initial_density(np.random.default_rng(seed), **bandwidths)
@@ -505,19 +505,19 @@ def learn(
     runner: the TrialRunner factory (default: RunSpec's, the simulated robot).
     """
 
-    cfg, seed, workers, config_dict = _setup(obj, config, overrides, seed, workers)
+    cfg, seed, workers, run_config = _setup(obj, config, overrides, seed, workers)
     root = object_dir(obj, out)
     initial_path = density_path(root, "initial")
     spec = RunSpec(
         object=obj, mode="initial", run_dir=root / "initial", density_path=initial_path,
         seed=seed, workers=workers, max_trials=cfg.learn.max_trials,
         successes=successes if successes is not None else cfg.learn.successes,
-        config=config_dict, **_runner(runner),
+        config=run_config, **_runner(runner),
     )  # fmt: skip
     _refuse_existing(spec, resume)  # before building anything
-    initial = ensure_initial_density(obj, initial_path, config_dict)
+    initial = ensure_initial_density(obj, initial_path, run_config)
     summary, records = run_with_records(spec, resume=resume, progress=progress)
-    grasps = [r["grasp_in_object"] for r in records if r["outcome"] == "s"]
+    grasps = [r.grasp_in_object for r in records if r.outcome == "s"]
     if not grasps:
         raise GraspexpError(
             f"{spec.log_path}: no successful grasp in {summary['trials']} trials: "
@@ -525,8 +525,8 @@ def learn(
         )
 
     positions, quaternions = symmetric_images(
-        np.array([g["position"] for g in grasps]),
-        np.array([g["quaternion"] for g in grasps]),
+        np.array([g.position for g in grasps]),
+        np.array([g.quaternion for g in grasps]),
         load_object(obj).symmetries,
     )
     empirical = GraspDensity.importance_weighted(
@@ -554,7 +554,7 @@ def evaluate(
 ) -> dict:
     """Grasp with the empirical density: random samples until `successes` successes, or
     (best_achievable) `trials` counted trials of the best reachable grasp (paper §5.2)."""
-    cfg, seed, workers, config_dict = _setup(obj, config, overrides, seed, workers)
+    cfg, seed, workers, run_config = _setup(obj, config, overrides, seed, workers)
     root = object_dir(obj, out)
     path = density_path(root, "empirical")
     if not path.is_file():
@@ -567,7 +567,7 @@ def evaluate(
             density_path=path, seed=seed, workers=workers,
             max_trials=max(cfg.evaluate.max_trials, 10 * (trials or cfg.best_achievable.trials)),
             trials=trials if trials is not None else cfg.best_achievable.trials,
-            config=config_dict, **_runner(runner),
+            config=run_config, **_runner(runner),
         )  # fmt: skip
     else:
         if trials is not None:
@@ -576,7 +576,7 @@ def evaluate(
             object=obj, mode="empirical", run_dir=root / "empirical", density_path=path,
             seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
             successes=successes if successes is not None else cfg.evaluate.successes,
-            config=config_dict, **_runner(runner),
+            config=run_config, **_runner(runner),
         )  # fmt: skip
     return _finish(run(spec, resume=resume, progress=progress), spec)
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from graspexp import report, se3
 from graspexp.density import GraspDensity
+from graspexp.records import MODES
 
 #: Figure 16's colours: red, green, blue for initial, empirical and best-achievable.
 ROW_COLOURS = {"initial": "#c62828", "empirical": "#2e7d32", "best_achievable": "#1565c0"}
@@ -60,7 +61,7 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
         strict=True,
     ):
         for i, obj in enumerate(objects):
-            for j, row in enumerate(report.MODES):
+            for j, row in enumerate(MODES):
                 tr = by_key.get((obj, row))
                 x = i + (j - 1) * 2.2 * width
                 pc = tr.paper if tr is not None else report.paper_counts(obj, row)
@@ -83,7 +84,7 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
         ax.grid(axis="y", linewidth=0.4, alpha=0.5)
         ax.set_axisbelow(True)
     axes[0].set_ylabel("success rate")
-    handles = [Patch(color=ROW_COLOURS[m], label=ROW_LABELS[m]) for m in report.MODES]
+    handles = [Patch(color=ROW_COLOURS[m], label=ROW_LABELS[m]) for m in MODES]
     handles += [
         Patch(facecolor="white", edgecolor="grey", hatch="///", label="paper (hatched)"),
         Patch(facecolor="grey", edgecolor="black", label="graspexp (solid)"),

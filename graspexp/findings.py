@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspexp import report
-from graspexp.report import MODES, Counts
+from graspexp.records import MODES, TrialRecord
+from graspexp.report import Counts
 from graspexp.se3 import quat_angle, quat_mul, quat_to_matrix
 
 #: Verdict thresholds, from the wording of §5.3 (documented in `claims`).
@@ -320,7 +321,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float] | None:
     return max(0.0, c - h), min(1.0, c + h)
 
 
-def pose_errors(records: Sequence[Mapping], symmetries: Sequence[np.ndarray]) -> np.ndarray:
+def pose_errors(records: Sequence[TrialRecord], symmetries: Sequence[np.ndarray]) -> np.ndarray:
     """(n, 2): position error (m) and orientation error (rad, up to the object's symmetry) of
     the estimate each trial used, for the records with both object_to_world_true and
     object_to_world_estimated. With symmetries g (object frame), q_true ⊗ g is the same pose,
@@ -328,26 +329,26 @@ def pose_errors(records: Sequence[Mapping], symmetries: Sequence[np.ndarray]) ->
     rows = []
     syms = [np.asarray(g, float) for g in symmetries] or [np.array([1.0, 0, 0, 0])]
     for r in records:
-        t, e = r.get("object_to_world_true"), r.get("object_to_world_estimated")
-        if not t or not e:
+        t, e = r.object_to_world_true, r.object_to_world_estimated
+        if t is None or e is None:
             continue
-        dp = float(np.linalg.norm(np.subtract(t["position"], e["position"])))
-        qt, qe = np.asarray(t["quaternion"], float), np.asarray(e["quaternion"], float)
+        dp = float(np.linalg.norm(np.subtract(t.position, e.position)))
+        qt, qe = t.quaternion, e.quaternion
         da = min(float(quat_angle(quat_mul(qt, g), qe)) for g in syms)
         rows.append((dp, da))
     return np.array(rows, float).reshape(-1, 2)
 
 
-def resting_classes(records: Sequence[Mapping], stable: Sequence) -> np.ndarray:
+def resting_classes(records: Sequence[TrialRecord], stable: Sequence) -> np.ndarray:
     """Per trial record, the index of the object's resting pose it lay in (ground truth, the
     supervisor's view): the stable pose (stable_poses.stable_poses) whose upward direction in the
     object frame is nearest to the record's true one; -1 without a true pose."""
     ups = np.array([quat_to_matrix(p.quaternion)[2] for p, _prob in stable])  # R^T e_z
     out = np.full(len(records), -1, int)
     for i, r in enumerate(records):
-        true = r.get("object_to_world_true")
-        if true:
-            up = quat_to_matrix(np.asarray(true["quaternion"], float))[2]
+        true = r.object_to_world_true
+        if true is not None:
+            up = quat_to_matrix(true.quaternion)[2]
             out[i] = int(np.argmax(ups @ up))
     return out
 
@@ -357,14 +358,14 @@ FT_CONTACTS = ("fingers in the foam only", "fingers on the object", "gripper bod
 """What truly touched at an F/T collision (see `ft_contact_class`), in the report's order."""
 
 
-def ft_contact_class(record: Mapping) -> str | None:
+def ft_contact_class(record: TrialRecord) -> str | None:
     """For a trial that ended in an F/T collision, what truly touched when the sensor fired
     (the ground-truth contacts its record logs, the supervisor's view): a robot part other
     than the fingers on anything; else the fingers on the object (and maybe the floor); else
     the fingers in the foam only; else nothing (the motion's own forces). None for another
     trial."""
-    event = record.get("ft_collision")
-    if record.get("reason") != "ft_collision" or not isinstance(event, Mapping):
+    event = record.ft_collision
+    if record.reason != "ft_collision" or not isinstance(event, Mapping):
         return None
     pairs = [str(p).partition("/")[::2] for p in event.get("true_contacts") or []]
     if any("finger" not in robot for robot, _other in pairs):
@@ -374,6 +375,6 @@ def ft_contact_class(record: Mapping) -> str | None:
     return FT_CONTACTS[0] if pairs else FT_CONTACTS[3]
 
 
-def ft_counts(records: Sequence[Mapping]) -> Counter:
+def ft_counts(records: Sequence[TrialRecord]) -> Counter:
     """Counts by `ft_contact_class` of the records that ended in an F/T collision."""
     return Counter(k for r in records if (k := ft_contact_class(r)) is not None)

@@ -39,14 +39,14 @@ class RecordError(ValueError):
     """A trial record that is not one: names the field and what was expected."""
 
 
-def _floats(values) -> list[float]:
-    return [float(v) for v in values]
-
-
 def pose_to_json(pose: Pose | None) -> dict | None:
+    """{position: [x, y, z], quaternion: [w, x, y, z]} of a Pose, or None."""
     if pose is None:
         return None
-    return {"position": _floats(pose.position), "quaternion": _floats(pose.quaternion)}
+    return {
+        "position": np.asarray(pose.position, dtype=float).reshape(3).tolist(),
+        "quaternion": np.asarray(pose.quaternion, dtype=float).reshape(4).tolist(),
+    }
 
 
 def pose_from_json(d: Mapping | None, name: str = "pose") -> Pose | None:
@@ -61,6 +61,19 @@ def pose_from_json(d: Mapping | None, name: str = "pose") -> Pose | None:
     if p.shape != (3,) or q.shape != (4,):
         raise RecordError(f"trial record: {name} needs a position (3,) and a quaternion (4,)")
     return Pose(p, q)
+
+
+def _check_pose(name: str, pose: Pose | None) -> None:
+    """RecordError unless pose is None or a finite position (3,) with a unit quaternion (4,)."""
+    if pose is None:
+        return
+    if not isinstance(pose, Pose):
+        raise RecordError(f"trial record {name}: expected a Pose, got {type(pose).__name__}")
+    p, q = np.asarray(pose.position, dtype=float), np.asarray(pose.quaternion, dtype=float)
+    if p.size != 3 or q.size != 4 or not (np.isfinite(p).all() and np.isfinite(q).all()):
+        raise RecordError(f"trial record {name}: position (3,) and quaternion (4,) must be finite")
+    if abs(float(np.sqrt(q.ravel() @ q.ravel())) - 1.0) > 1e-6:
+        raise RecordError(f"trial record {name}: quaternion (w, x, y, z) is not unit")
 
 
 @dataclass(frozen=True)
@@ -84,7 +97,7 @@ class PlanSummary:
     waypoints: int | None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TrialRecord:
     """One grasp trial as logged.
 
@@ -141,6 +154,16 @@ class TrialRecord:
                 raise RecordError(f"trial record: {name} must be an integer >= 0, got {value!r}")
         if self.wall_s < 0 or self.sim_s < 0:
             raise RecordError("trial record: wall_s and sim_s must be durations >= 0")
+        for name in POSE_FIELDS:
+            _check_pose(name, getattr(self, name))
+
+    def __eq__(self, other: object) -> bool:
+        """Records are equal when their stored forms are (poses hold arrays)."""
+        if not isinstance(other, TrialRecord):
+            return NotImplemented
+        return self.to_json() == other.to_json()
+
+    __hash__ = None  # type: ignore[assignment]
 
     @property
     def counted(self) -> bool:

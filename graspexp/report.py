@@ -1,8 +1,7 @@
 """Counts, rates and the paper's Figure 15 table, computed from trial records.
 
-A trial record is the JSON object logged on `/graspexp/trial` (see graspexp/log.py): it has at
-least `outcome` (s, e_r, e_p or ignored), `reason` and `mode` (initial, empirical or
-best_achievable). Rates follow the paper: r_rp = s / (s + e_r + e_p) (eq. 17) and
+Trial records are records.TrialRecord (outcome s, e_r, e_p or ignored; reason; mode initial,
+empirical or best_achievable). Rates follow the paper: r_rp = s / (s + e_r + e_p) (eq. 17) and
 r_r = s / (s + e_r) (eq. 18).
 """
 
@@ -13,11 +12,11 @@ import io
 import json
 import math
 from collections import Counter
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass
 
-OUTCOMES = ("s", "e_r", "e_p", "ignored")
-MODES = ("initial", "empirical", "best_achievable")
+from graspexp.records import MODES, TrialRecord
+
 ROW_TITLES = {
     "initial": "initial densities",
     "empirical": "empirical densities",
@@ -73,11 +72,8 @@ class Counts:
         return self.s + self.e_r + self.e_p
 
     @classmethod
-    def of(cls, records: Iterable[Mapping]) -> Counts:
-        c = Counter(r["outcome"] for r in records)
-        unknown = set(c) - set(OUTCOMES)
-        if unknown:
-            raise ValueError(f"unknown outcome(s) {sorted(unknown)}")
+    def of(cls, records: Iterable[TrialRecord]) -> Counts:
+        c = Counter(r.outcome for r in records)
         return cls(c["s"], c["e_r"], c["e_p"], c["ignored"])
 
     def as_dict(self) -> dict:
@@ -97,14 +93,14 @@ def paper_counts(obj: str, row: str) -> Counts | None:
     return Counts(*triple) if triple else None
 
 
-def reasons(records: Iterable[Mapping], outcome: str | set[str]) -> dict[str, int]:
+def reasons(records: Iterable[TrialRecord], outcome: str | set[str]) -> dict[str, int]:
     """Counts by `reason` of the records whose outcome is in `outcome`."""
     wanted = {outcome} if isinstance(outcome, str) else set(outcome)
-    c = Counter(r.get("reason") or "unknown" for r in records if r["outcome"] in wanted)
+    c = Counter(r.reason for r in records if r.outcome in wanted)
     return dict(sorted(c.items()))
 
 
-def summarize(records: list[Mapping]) -> dict:
+def summarize(records: list[TrialRecord]) -> dict:
     """The counts part of summary.json: s, e_r, e_p, ignored, reasons, rates, trials."""
     counts = Counts.of(records)
     return {
@@ -135,9 +131,9 @@ class TableRow:
         }
 
 
-def table_rows(records_by_run: Iterable[tuple[str, str, list[Mapping]]]) -> list[TableRow]:
+def table_rows(records_by_run: Iterable[tuple[str, str, list[TrialRecord]]]) -> list[TableRow]:
     """Rows from (object, mode, records) triples; runs of the same object and mode add up."""
-    merged: dict[tuple[str, str], list[Mapping]] = {}
+    merged: dict[tuple[str, str], list[TrialRecord]] = {}
     for obj, mode, records in records_by_run:
         merged.setdefault((obj, mode), []).extend(records)
 

@@ -33,7 +33,8 @@ from graspexp.findings import (
     wilson,
 )
 from graspexp.objects import load_object
-from graspexp.report import MODES, Counts, TableRow
+from graspexp.records import MODES, TrialRecord
+from graspexp.report import Counts, TableRow
 from graspexp.run_data import MANIFEST, RunData, Runs, collect, read_manifest
 from graspexp.se3 import quat_to_matrix
 from graspexp.stable_poses import stable_poses
@@ -342,7 +343,7 @@ def _pose_section(runs: Runs, models: dict) -> list[str]:
         for row, rd in by.items():
             cells = [obj, report.ROW_TITLES[row]]
             for outcome in ("s", "e_r", "e_p"):
-                recs = [r for r in rd.records if r["outcome"] == outcome]
+                recs = [r for r in rd.records if r.outcome == outcome]
                 cells.append(_pose_cell(pose_errors(recs, syms)))
             body.append(cells)
     L += _table_md(["object", "row", "s", "e_r", "e_p"], body)
@@ -377,7 +378,7 @@ def _resting_section(runs: Runs, models: dict) -> list[str]:
     return L
 
 
-def _resting_finding(records: Sequence[Mapping], obj: str, models: dict) -> list[str]:
+def _resting_finding(records: Sequence[TrialRecord], obj: str, models: dict) -> list[str]:
     """A clause on the resting pose that held most of the trials, when it held more than half
     of them, with r_rp there and in the other poses."""
     stable = _stable(obj, models)
@@ -449,13 +450,12 @@ def _row_findings(obj: str, rd: RunData, models: dict) -> list[str]:
         parts.append(f"{big} of {len(err)} estimates ({_pct(big, len(err))}) were off "
                      f"by more than {PAPER_POSE_ERROR_MM[1]:g} mm")  # fmt: skip
         for outcome in ("s", "e_r"):
-            e = pose_errors([r for r in recs if r["outcome"] == outcome], syms)
+            e = pose_errors([r for r in recs if r.outcome == outcome], syms)
             if len(e):
                 parts.append(f"median position error {1000 * np.median(e[:, 0]):.1f} mm "
                              f"in {outcome} trials")  # fmt: skip
     parts += _resting_finding(recs, obj, models)
-    moved = Counter(r["supervisor_moves_object"] for r in recs
-                    if r.get("supervisor_moves_object"))  # fmt: skip
+    moved = Counter(r.supervisor_moves_object for r in recs if r.supervisor_moves_object)
     if moved:
         n = sum(moved.values())
         times = "once" if n == 1 else f"{n} times"

@@ -29,7 +29,7 @@ from graspexp.config import CONFIG_DIR, REPRODUCE_CONFIG, Profile, RowQuotas, lo
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.findings import num
 from graspexp.objects import object_config_path
-from graspexp.report import MODES
+from graspexp.records import MODES
 from graspexp.report_md import write_report
 from graspexp.run_data import MANIFEST, read_manifest
 
@@ -197,10 +197,10 @@ def _run_object(obj: str, root: Path, profile: Profile, session: _Session) -> No
     if not skipped:
         session.say(f"{obj}: visual model and initial density")
         kw = session.run_kwargs
-        *_, config_dict = experiment._setup(
+        *_, run_config = experiment._setup(
             obj, kw["config"], profile.overrides, session.seed, kw["workers"]
         )
-        experiment.ensure_initial_density(obj, initial_path, config_dict)
+        experiment.ensure_initial_density(obj, initial_path, run_config)
     session.step(obj, "initial_density", t0, skipped)
     for row in MODES:
         _run_row(obj, root, row, profile.quotas[obj], session)

@@ -1,7 +1,7 @@
 """The runs of a `graspexp reproduce` folder, read back from its files for the report.
 
 A reproduce folder holds `<object>/<row>/trials.mcap` and `summary.json` per run (rows:
-report.MODES) and the protocol's manifest, reproduce.json (written by graspexp.reproduce).
+records.MODES) and the protocol's manifest, reproduce.json (written by graspexp.reproduce).
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from pathlib import Path
 from graspexp import experiment, report
 from graspexp.errors import GraspexpError
 from graspexp.log import scan
-from graspexp.report import MODES, Counts
+from graspexp.records import MODES, TrialRecord
+from graspexp.report import Counts
 
 MANIFEST = "reproduce.json"
 """The protocol's record in a reproduce folder (written by graspexp.reproduce)."""
@@ -26,7 +27,7 @@ class RunData:
 
     object: str
     row: str
-    records: list[dict]
+    records: list[TrialRecord]
     summary: dict | None
 
     @property

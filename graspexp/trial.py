@@ -27,12 +27,12 @@ import cv2
 import mujoco
 import numpy as np
 
-from graspexp.config import ExperimentConfig, PlatformConfig
 from graspexp.density import GraspDensity
 from graspexp.fsm import StateMachine
 from graspexp.log import TrialLog
 from graspexp.objects import load_object
 from graspexp.planner import Planner, PlanResult
+from graspexp.records import PlanSummary, Timing, TrialRecord
 from graspexp.robot import PrimitiveResult, Robot
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose
@@ -64,7 +64,12 @@ class TrialContext:
     object_true: Pose | None = None  # the true pose when the trial's stereo pair was taken
     misplaced: bool = False  # the drop left the object out of the area, view or reach
     payload_mass: float | None = None
-    events: dict = field(default_factory=dict)
+    candidate_rank: int | None = None  # best-achievable: the grasp's rank among the candidates
+    settled: bool | None = None  # the dropped object came to rest
+    perception: dict | None = None  # how the estimate came (unchanged scene, tracked, failure)
+    supervisor: dict | None = None  # what the supervisor saw (a push, parts touching)
+    ft_collision: dict | None = None  # the F/T alarm's residual and the true contacts
+    supervisor_moves_object: str | None = None  # why the supervisor moves it after the trial
     timing: dict = field(
         default_factory=lambda: {"physics_s": 0.0, "perception_s": 0.0, "planning_s": 0.0}
     )
@@ -73,14 +78,13 @@ class TrialContext:
 class GraspTrials:
     """A simulated robot playing with one object (a TrialRunner).
 
-    spec: the experiment's RunSpec (object, mode, density path, config dict).
+    spec: the experiment's RunSpec (object, mode, density path, RunConfig).
     """
 
     def __init__(self, spec, worker: int = 0, *, perception=None) -> None:
-        cfg = spec.config
-        self.cfg = ExperimentConfig.model_validate(cfg["experiment"])
-        self.platform = PlatformConfig.model_validate(cfg["platform"])
-        self.fsm = StateMachine.from_yaml(cfg["fsm"])
+        self.cfg = spec.config.experiment
+        self.platform = spec.config.platform
+        self.fsm = StateMachine.from_yaml(spec.config.fsm)
         self.mode = spec.mode
         self.obj = load_object(spec.object)
         self.scene = build_scene(self.obj, self.platform)
@@ -90,7 +94,7 @@ class GraspTrials:
         pc = self.cfg.planner
         self.planner = Planner(
             self.scene.model,
-            floor_drop=pc.floor_drop_mm / 1000.0,
+            floor_drop=pc.floor_drop,
             finger_opening=self.platform.gripper.max_opening / 2.0,
             resolution=pc.resolution,
             max_checks=pc.max_checks,
@@ -119,11 +123,12 @@ class GraspTrials:
 
     # -- the runner's interface -------------------------------------------------------------
 
-    def run(self, tlog: TrialLog, seed: int) -> dict:
+    def run(self, tlog: TrialLog, seed: int) -> TrialRecord:
+        """One trial with numpy.random.default_rng(seed); its record (the experiment adds the
+        run's identity fields and the wall time)."""
         rng = np.random.default_rng(seed)
         self.robot.rng = rng
         d = self.scene.data
-        wall0 = time.perf_counter()
         ctx = TrialContext(tlog=tlog, rng=rng, t0=float(d.time))
         if self.relocate:  # the supervisor drops the object at a new random pose
             t = time.perf_counter()
@@ -147,30 +152,34 @@ class GraspTrials:
         self.relocate = result.relocate or ctx.misplaced
         why = self.supervisor.count_trial(result.outcome, result.reason, relocating=self.relocate)
         if why is not None:
-            ctx.events["supervisor_moves_object"] = why
+            ctx.supervisor_moves_object = why
             tlog.text(float(d.time) - ctx.t0, f"the supervisor moves the object ({why})", 2)
             self.relocate = True
         if self.relocate or "drop" in result.path:  # the object lands anywhere: no prior
             self._seen = None
         if result.restart == self.fsm.initial or self.relocate:
             self.estimate = None
-        record = {
-            "outcome": result.outcome,
-            "reason": result.reason,
-            "path": list(result.path),
-            "grasp_in_object": ctx.grasp_in_object,
-            "grasp_in_world": ctx.grasp_in_world,
-            "object_to_world_true": true_start if ctx.object_true is None else ctx.object_true,
-            "object_to_world_estimated": estimate_used,
-            "density_value": ctx.density_value,
-            "plan": None if ctx.plan is None else ctx.plan.to_dict(),
-            "payload_mass": ctx.payload_mass,
-            "sim_s": float(d.time) - ctx.t0,
-            "timing": ctx.timing,
-            "wall_s": time.perf_counter() - wall0,
-            **ctx.events,
-        }
-        return record
+        return TrialRecord(
+            outcome=result.outcome,
+            reason=result.reason,
+            mode=self.mode,
+            path=result.path,
+            grasp_in_object=ctx.grasp_in_object,
+            grasp_in_world=ctx.grasp_in_world,
+            object_to_world_true=true_start if ctx.object_true is None else ctx.object_true,
+            object_to_world_estimated=estimate_used,
+            density_value=ctx.density_value,
+            plan=None if ctx.plan is None else PlanSummary(**ctx.plan.to_dict()),
+            payload_mass=ctx.payload_mass,
+            sim_s=float(d.time) - ctx.t0,
+            timing=Timing(**ctx.timing),
+            candidate_rank=ctx.candidate_rank,
+            settled=ctx.settled,
+            perception=ctx.perception,
+            supervisor=ctx.supervisor,
+            ft_collision=ctx.ft_collision,
+            supervisor_moves_object=ctx.supervisor_moves_object,
+        )
 
     def prepare(self) -> None:
         """Build now what the first trial would otherwise build: the renderer and the visual
@@ -208,7 +217,7 @@ class GraspTrials:
         if not parts:
             self._log_samples(ctx, res)
         if res.collision is not None:
-            ctx.events["ft_collision"] = {
+            ctx.ft_collision = {
                 **res.collision.to_dict(),
                 "true_contacts": sorted(
                     {f"{c.robot_geom}/{c.other_geom}" for c in
@@ -280,13 +289,13 @@ class GraspTrials:
         seen = self._seen
         if seen is not None and _unchanged(seen[0], left) and _unchanged(seen[1], right):
             est = seen[2]
-            ctx.events["perception"] = {"unchanged_scene": True}
+            ctx.perception = {"unchanged_scene": True}
         else:  # the standing estimate, if any, is tried first (a push moves little)
             view = self.perception.view(left, right)
             prior = seen[2] if seen is not None and self.cfg.perception.track else None
             est = self.perception.estimate_view(view, ctx.rng, prior)
             if est.tracked:
-                ctx.events["perception"] = {"tracked": True}
+                ctx.perception = {"tracked": True}
         est_pose, failure = (est.pose, None) if est.ok else (None, est.reason)
         ctx.timing["perception_s"] += time.perf_counter() - t
         now = float(self.scene.data.time) - ctx.t0
@@ -294,7 +303,7 @@ class GraspTrials:
             ctx.tlog.image(now, "stereo_left", left)
             ctx.tlog.image(now, "stereo_right", right)
         if failure is not None:
-            ctx.events["perception"] = {"reason": failure}
+            ctx.perception = {"reason": failure}
             self.estimate, self._seen = None, None
             return "failed"
         self.estimate, self._seen = est_pose, (left, right, est)
@@ -331,7 +340,7 @@ class GraspTrials:
                 ctx.grasp_in_object, ctx.grasp_in_world = g, gw
                 ctx.density_value = float(v[i])
                 ctx.approach = approach
-                ctx.events["candidate_rank"] = rank
+                ctx.candidate_rank = rank
                 ctx.tlog.pose(float(self.scene.data.time) - ctx.t0, "grasp", gw)
                 return "ok"
         finally:
@@ -374,7 +383,7 @@ class GraspTrials:
             return "ft_collision"
         seen = self.supervisor.saw_collision(ctx.object_before_close)
         if seen is not None:
-            ctx.events["supervisor"] = seen
+            ctx.supervisor = seen
             return "supervisor_collision"
         return "ok"
 
@@ -400,7 +409,7 @@ class GraspTrials:
         ctx.timing["physics_s"] += time.perf_counter() - t
         # Out of the area, view or reach: the supervisor moves it before the next trial.
         ctx.misplaced = bool(self.supervisor.check_placement(ctx.rng))
-        ctx.events["settled"] = bool(settled.settled)
+        ctx.settled = bool(settled.settled)
         return "ok" if res.ok else "failed"
 
 

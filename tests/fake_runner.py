@@ -1,6 +1,6 @@
 """A stand-in TrialRunner for the experiment loop's tests: outcomes drawn from the trial seed.
 
-Not a test module: test_experiment.py and its subprocesses import it as `fake_runner:make`.
+Not a test module: test_experiment.py and its subprocesses pass `fake_runner.make`.
 """
 
 import os
@@ -8,7 +8,8 @@ import time
 
 import numpy as np
 
-OUTCOMES = ("s", "e_r", "e_p", "ignored")
+from graspexp.records import OUTCOMES, Timing, TrialRecord
+
 REASONS = {"s": "success", "e_r": "void_grasp", "e_p": "planner_collision_floor",
            "ignored": "no_ik"}  # fmt: skip
 
@@ -25,17 +26,10 @@ class FakeRunner:
         tlog.joints(0.2, rng.standard_normal(6))
         if self.delay:
             time.sleep(self.delay)
-        return {
-            "outcome": outcome,
-            "reason": REASONS[outcome],
-            "grasp_in_object": None,
-            "grasp_in_world": None,
-            "object_to_world_true": None,
-            "object_to_world_estimated": None,
-            "density_value": float(rng.uniform()),
-            "draw": float(rng.uniform()),
-            "timing": {"physics_s": 0.01},
-        }
+        return TrialRecord(
+            outcome=outcome, reason=REASONS[outcome], density_value=float(rng.uniform()),
+            timing=Timing(physics_s=0.01),
+        )  # fmt: skip
 
 
 def make(spec, worker):

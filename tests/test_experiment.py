@@ -31,14 +31,14 @@ def test_run_meets_quota_and_summary_matches_log(tmp_path):
     s = spec(tmp_path)
     summary = experiment.run(s, progress=False)
     records = read_trials(s.log_path)
-    assert [r["trial"] for r in records] == list(range(len(records)))
-    assert summary["s"] == 6 == sum(r["outcome"] == "s" for r in records)
-    assert records[-1]["outcome"] == "s"  # the run stops at the quota's last success
+    assert [r.trial for r in records] == list(range(len(records)))
+    assert summary["s"] == 6 == sum(r.outcome == "s" for r in records)
+    assert records[-1].outcome == "s"  # the run stops at the quota's last success
     for key in ("e_r", "e_p", "ignored"):
-        assert summary[key] == sum(r["outcome"] == key for r in records)
+        assert summary[key] == sum(r.outcome == key for r in records)
     assert summary["trials"] == len(records) == summary["trials_this_session"]
     assert summary["quota_met"] is True
-    assert [r["seed"] for r in records] == [trial_seed(7, 0, k) for k in range(len(records))]
+    assert [r.seed for r in records] == [trial_seed(7, 0, k) for k in range(len(records))]
     assert json.loads(s.summary_path.read_text()) == summary
     assert summary["timing"]["physics_s"] == pytest.approx(0.01 * len(records))
 
@@ -54,7 +54,7 @@ def test_workers_are_reproducible(tmp_path):
         s = spec(tmp_path, run_dir=run_dir, workers=2, successes=8)
         experiment.run(s, progress=False)
         recs = read_trials(s.log_path)
-        return sorted((r["worker"], r["worker_trial"], r["seed"], r["outcome"]) for r in recs)
+        return sorted((r.worker, r.worker_trial, r.seed, r.outcome) for r in recs)
 
     a = outcomes(tmp_path / "a")
     assert a == outcomes(tmp_path / "b")
@@ -96,21 +96,21 @@ def test_killed_run_resumes_without_loss_or_double_counting(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)  # the main process and its workers, like kill -9
     proc.wait()
     before = read_trials(log)
-    assert 10 <= len(before) and sum(r["outcome"] == "s" for r in before) < 60
+    assert 10 <= len(before) and sum(r.outcome == "s" for r in before) < 60
 
     s = RunSpec(object="pan", mode="initial", run_dir=run_dir, density_path=None, seed=3,
                 workers=2, max_trials=600, successes=60, runner=fake_runner.make)  # fmt: skip
     summary = experiment.run(s, resume=True, progress=False)
     after = read_trials(log)
     assert after[: len(before)] == before
-    assert [r["trial"] for r in after] == list(range(len(after)))
-    keys = [(r["worker"], r["worker_trial"]) for r in after]
+    assert [r.trial for r in after] == list(range(len(after)))
+    keys = [(r.worker, r.worker_trial) for r in after]
     assert len(set(keys)) == len(keys)
     for w in (0, 1):
         ks = sorted(k for ww, k in keys if ww == w)
         assert ks == list(range(len(ks)))
     assert summary["s"] == 60 and summary["trials"] == len(after)
-    assert all(r["seed"] == trial_seed(3, r["worker"], r["worker_trial"]) for r in after)
+    assert all(r.seed == trial_seed(3, r.worker, r.worker_trial) for r in after)
 
 
 def test_symmetric_images_of_grasps():

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from graspexp import findings
+from graspexp.records import TrialRecord
 from graspexp.report import MODES, PAPER_COUNTS, Counts
-from graspexp.se3 import axis_angle_to_quat, quat_mul
+from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
 
 
 def paper():
@@ -78,15 +79,15 @@ def test_pose_errors_are_symmetry_invariant():
     half = axis_angle_to_quat(np.array([0, 0, 1.0]), math.pi)
     small = axis_angle_to_quat(np.array([1.0, 0, 0]), 0.05)
     q_est = quat_mul(quat_mul(q, half), small)
-    rec = {
-        "object_to_world_true": {"position": [0.4, 0, 0], "quaternion": list(q)},
-        "object_to_world_estimated": {"position": [0.4, 0.003, 0.004], "quaternion": list(q_est)},
-    }
+    rec = TrialRecord(
+        "s", "success", object_to_world_true=Pose(np.array([0.4, 0, 0]), q),
+        object_to_world_estimated=Pose(np.array([0.4, 0.003, 0.004]), q_est),
+    )  # fmt: skip
     none = findings.pose_errors([rec], [np.array([1.0, 0, 0, 0])])
     sym = findings.pose_errors([rec], [np.array([1.0, 0, 0, 0]), half])
     assert none[0, 0] == pytest.approx(0.005) and sym[0, 0] == pytest.approx(0.005)
     assert none[0, 1] > 3.0 and sym[0, 1] == pytest.approx(0.05, abs=1e-9)
-    assert findings.pose_errors([{"object_to_world_true": None}], []).shape == (0, 2)
+    assert findings.pose_errors([TrialRecord("s", "success")], []).shape == (0, 2)
 
 
 def test_trials_are_classed_by_the_resting_pose_they_found(pan):
@@ -103,9 +104,11 @@ def test_trials_are_classed_by_the_resting_pose_they_found(pan):
             yaw = axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), rng.uniform(0, 2 * math.pi))
             q = quat_mul(yaw, pose.quaternion)
             where = [rng.uniform(0.3, 0.6), rng.uniform(-0.2, 0.2), 0.01]
-            records.append({"object_to_world_true": {"position": where, "quaternion": list(q)}})
+            records.append(
+                TrialRecord("s", "success", object_to_world_true=Pose(np.array(where), q))
+            )
             expected.append(k)
-    records.append({"object_to_world_true": None})
+    records.append(TrialRecord("s", "success"))
     expected.append(-1)
     np.testing.assert_array_equal(findings.resting_classes(records, stable), expected)
 
@@ -114,8 +117,7 @@ def ft_records():
     """F/T collisions with the true contacts logged, and two trials of other kinds."""
 
     def ft(*contacts):
-        return {"outcome": "e_r", "reason": "ft_collision",
-                "ft_collision": {"true_contacts": list(contacts)}}  # fmt: skip
+        return TrialRecord("e_r", "ft_collision", ft_collision={"true_contacts": list(contacts)})
 
     return [
         ft("finger_left_pad/floor", "finger_right_pad/floor"),
@@ -123,8 +125,8 @@ def ft_records():
         ft("finger_left_plate/object_hull_3", "finger_right_pad/floor"),
         ft("gripper_housing/floor", "finger_left_pad/floor"),
         ft(),
-        {"outcome": "e_r", "reason": "void_grasp"},
-        {"outcome": "s", "reason": "success"},
+        TrialRecord("e_r", "void_grasp"),
+        TrialRecord("s", "success"),
     ]
 
 

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,7 +26,6 @@ from graspexp.log import (
     TRIAL_TOPIC,
     RunLog,
     TrialLog,
-    normalize_trial_record,
     pose_from_foxglove,
     read_header,
     read_messages,
@@ -33,13 +33,13 @@ from graspexp.log import (
     scan,
     to_json_value,
 )
+from graspexp.records import OUTCOMES, TrialRecord
 from graspexp.se3 import Pose, quat_angle, random_quaternions
 
 HEADER = {"object": "pan", "mode": "initial", "seed": 7, "workers": 2, "config": {"k": [1, 2]}}
-OUTCOMES = ["s", "e_r", "e_p", "ignored"]
 
 
-def make_trial(i: int, rng: np.random.Generator) -> tuple[TrialLog, dict]:
+def make_trial(i: int, rng: np.random.Generator) -> tuple[TrialLog, TrialRecord]:
     """A trial with a few messages of each kind and a record whose content depends on i."""
     tl = TrialLog(i)
     q = random_quaternions(3, rng)
@@ -56,21 +56,13 @@ def make_trial(i: int, rng: np.random.Generator) -> tuple[TrialLog, dict]:
     tl.frames(0.7, {"link1": obj, "object": obj, "object_estimated": est, "grasp": est @ grasp})
     tl.pose(0.7, "object_true", obj)
     tl.text(0.8, f"trial {i}")
-    record = {
-        "trial": i,
-        "seed": [7, i],
-        "mode": "initial",
-        "outcome": OUTCOMES[i % 4],
-        "reason": f"reason_{i % 4}",
-        "grasp_in_object": grasp,
-        "grasp_in_world": est @ grasp,
-        "object_to_world_true": obj,
-        "object_to_world_estimated": est if i % 5 else None,
-        "density_value": float(i) / 3,
-        "wall_s": 0.01 * i,
-        "path": ["estimate_pose", "sample_grasp"],
-        "extra_note": {"i": i},
-    }
+    record = TrialRecord(
+        outcome=OUTCOMES[i % 4], reason=f"reason_{i % 4}", seed=7 + i, worker=i % 2,
+        worker_trial=i // 2, grasp_in_object=grasp, grasp_in_world=est @ grasp,
+        object_to_world_true=obj, object_to_world_estimated=est if i % 5 else None,
+        density_value=float(i) / 3, wall_s=0.01 * i, path=("estimate_pose", "sample_grasp"),
+        perception={"i": i},
+    )  # fmt: skip
     return tl, record
 
 
@@ -93,12 +85,15 @@ def test_written_and_read_back_equal(tmp_path):
         assert log.next_trial == 6 and log.completed == frozenset(range(6))
     got = read_trials(path)
     assert got == written
-    # The stored record keeps every field given, poses as (w, x, y, z) lists.
-    for (tl, rec), stored in zip(logs, got, strict=True):
-        assert stored["extra_note"] == rec["extra_note"]
-        assert stored["seed"] == rec["seed"]
-        assert np.allclose(stored["grasp_in_object"]["quaternion"], rec["grasp_in_object"][1])
-        assert stored["sim_s"] == pytest.approx(tl.duration)
+    # The stored record keeps every field given, numbered by the log, timed by its messages.
+    for i, ((tl, rec), stored) in enumerate(zip(logs, got, strict=True)):
+        assert stored.trial == i and stored.perception == rec.perception
+        assert stored.seed == rec.seed and stored.path == rec.path
+        np.testing.assert_array_equal(stored.grasp_in_object.quaternion, rec.grasp_in_object[1])
+        assert stored.sim_s == pytest.approx(tl.duration)
+    trial_msgs = [m.data for m in read_messages(path, [TRIAL_TOPIC])]
+    assert trial_msgs[1]["grasp_in_object"]["quaternion"] == list(logs[1][1].grasp_in_object[1])
+    assert "candidate_rank" not in trial_msgs[0]  # an event that did not happen is not stored
     hdr = read_header(path)
     assert {k: hdr[k] for k in HEADER} == HEADER
     assert hdr["graspexp_version"] and hdr["format"] == "graspexp.log/1"
@@ -116,16 +111,16 @@ def test_written_and_read_back_equal(tmp_path):
     assert by_topic[PLAN_TOPIC][0].data["status"] == "ok"
     assert by_topic["/graspexp/log"][3].data["message"] == "trial 3"
     # Times: trial-local simulated seconds shifted by the run clock; trials do not overlap.
-    starts = [r["t_start_s"] for r in got]
+    starts = [r.t_start_s for r in got]
     for r, nxt in zip(got, starts[1:], strict=False):
-        assert nxt > r["t_start_s"] + r["sim_s"]
+        assert nxt > r.t_start_s + r.sim_s
     st_ = by_topic[STATE_TOPIC]
     assert st_[3].log_time == round((starts[1] + 0.5) * 1e9)
     assert all(m.publish_time > 1_600_000_000 * 10**9 for m in msgs)  # wall clock, UNIX ns
     # Foxglove transforms carry {x, y, z, w}; converting back gives the same rotation.
     tf = by_topic[TF_TOPIC][4].data["transforms"]
     frames = {t["child_frame_id"]: t for t in tf}
-    obj_true = logs[4][1]["object_to_world_true"]
+    obj_true = logs[4][1].object_to_world_true
     back = pose_from_foxglove(frames["object"])
     assert np.allclose(back.position, obj_true.position)
     assert quat_angle(back.quaternion, obj_true.quaternion) < 1e-9
@@ -160,8 +155,6 @@ def test_standard_mcap_reader_sees_schemas(tmp_path):
 
 
 def test_frame_arrays_writes_what_frames_writes():
-    from graspexp.se3 import Pose, random_quaternions
-
     rng = np.random.default_rng(4)
     names = ["link1", "link2", "gripper"]
     pos, quat = rng.normal(size=(3, 3)), random_quaternions(3, rng)
@@ -202,7 +195,7 @@ def test_samples_gives_the_messages_of_the_per_sample_calls(tmp_path):
     paths = []
     for name, tl in (("a", a), ("b", b)):
         with RunLog(tmp_path / f"{name}.mcap", HEADER, fsync_every_s=None) as log:
-            log.write_trial(tl, make_trial(3, np.random.default_rng(0))[1] | {"wall_s": 0.1})
+            log.write_trial(tl, replace(make_trial(3, np.random.default_rng(0))[1], wall_s=0.1))
         paths.append(tmp_path / f"{name}.mcap")
     ma, mb = (list(read_messages(p)) for p in paths)
     assert [(m.topic, m.log_time, m.data) for m in ma] == [
@@ -233,53 +226,15 @@ def test_samples_refuses_bad_shapes_and_times():
     assert tl.messages == []
 
 
-def test_record_normalization_keeps_field_order_and_converts_poses():
-    rng = np.random.default_rng(7)
-    _, rec = make_trial(2, rng)
-    rec = {"note": np.float32(0.5), **rec, "counts": {1: np.int64(3)}, "nan": float("nan")}
-    out = normalize_trial_record(rec)
-    assert list(out) == [str(k) for k in rec]
-    assert out["note"] == 0.5 and out["counts"] == {"1": 3} and out["nan"] is None
-    for name in ("grasp_in_object", "grasp_in_world", "object_to_world_true"):
-        assert out[name] == rec[name].to_dict()
-    assert out["object_to_world_estimated"] == rec["object_to_world_estimated"].to_dict()
-    wrapped = Pose(rec["grasp_in_object"].position[None], rec["grasp_in_object"].quaternion)
-    assert normalize_trial_record({**rec, "grasp_in_object": wrapped})["grasp_in_object"] == (
-        rec["grasp_in_object"].to_dict()
-    )  # a Pose is read as Pose.to_dict() reads it
-    for bad, msg in [
-        ({"position": [0, 0, np.inf], "quaternion": [1, 0, 0, 0]}, "must be finite"),
-        ({"position": [0, 0, 0], "quaternion": [1, 0, 0]}, "must be finite"),
-        ({"position": [0, 0, 0], "quaternion": [1, 0, 0, 0.01]}, "not unit"),
-        ({"position": [0, 0, 0]}, "expected a Pose"),
-        ("pose", "expected a Pose"),
-    ]:
-        with pytest.raises(ValueError, match=msg):
-            normalize_trial_record({**rec, "grasp_in_world": bad})
-
-
 def test_fsync_interval_is_checked(tmp_path):
     with pytest.raises(ValueError, match="fsync_every_s"):
         RunLog(tmp_path / "a.mcap", HEADER, fsync_every_s=-1.0)
 
 
-def test_bad_records_and_duplicates_are_refused(tmp_path):
+def test_duplicates_are_refused(tmp_path):
     rng = np.random.default_rng(1)
     with RunLog(tmp_path / "a.mcap", HEADER, fsync_every_s=None) as log:
         tl, rec = make_trial(0, rng)
-        for key, value, msg in [
-            ("outcome", "win", "outcome 'win'"),
-            ("mode", "x", "mode 'x'"),
-            ("grasp_in_object", {"position": [0, 0]}, "grasp_in_object"),
-            ("wall_s", -1.0, "wall_s"),
-            ("seed", "abc", "seed"),
-        ]:
-            with pytest.raises(ValueError, match=msg):
-                log.write_trial(tl, {**rec, key: value})
-        bad = dict(rec)
-        del bad["reason"]
-        with pytest.raises(ValueError, match="misses reason"):
-            log.write_trial(tl, bad)
         log.write_trial(tl, rec)
         with pytest.raises(LogError, match="trial 0 is already logged"):
             log.write_trial(tl, rec)
@@ -338,7 +293,7 @@ def test_sigkill_loses_at_most_the_trial_in_flight(tmp_path, pause):
     path = tmp_path / "trials.mcap"
     reported = run_and_kill(path, 4, pause)
     got = read_trials(path)
-    assert [r["trial"] for r in got] == list(range(len(got)))
+    assert [r.trial for r in got] == list(range(len(got)))
     assert len(reported) <= len(got) <= len(reported) + 1
     info = scan(path)
     assert not info.finished and info.header["seed"] == HEADER["seed"]
@@ -350,7 +305,7 @@ def test_sigkill_loses_at_most_the_trial_in_flight(tmp_path, pause):
         for i in range(log.next_trial, 12):
             log.write_trial(*make_trial(i, rng))
     final = read_trials(path)
-    assert [r["trial"] for r in final] == list(range(12))
+    assert [r.trial for r in final] == list(range(12))
     assert final[: len(got)] == got
     info = scan(path)
     assert info.finished and len(info.resumes) == 1
@@ -366,9 +321,9 @@ def test_resume_twice_and_header_mismatch(tmp_path):
     rng = np.random.default_rng(2)
     with RunLog(path, HEADER, resume=True, fsync_every_s=None) as log:
         clock = log.clock_s
-        assert clock > first[-1]["t_start_s"] + first[-1]["sim_s"]
+        assert clock > first[-1].t_start_s + first[-1].sim_s
         rec = log.write_trial(*make_trial(3, rng))
-        assert rec["t_start_s"] == pytest.approx(clock)
+        assert rec.t_start_s == pytest.approx(clock)
         with pytest.raises(LogError, match="already logged"):
             log.write_trial(*make_trial(1, rng))
     with RunLog(path, HEADER, resume=True, fsync_every_s=None) as log:
@@ -378,7 +333,7 @@ def test_resume_twice_and_header_mismatch(tmp_path):
         log.write_trial(*make_trial(5, rng))
         assert log.next_trial == 7
     got = read_trials(path)
-    assert [r["trial"] for r in got] == [0, 1, 2, 3, 5, 6]
+    assert [r.trial for r in got] == [0, 1, 2, 3, 5, 6]
     assert got[:3] == first
     assert len(scan(path).resumes) == 2
     # A resume of a missing file starts a fresh log.
@@ -409,7 +364,7 @@ def test_resume_drops_the_partial_trial(tmp_path):
         assert log.next_trial == 2
     s2 = scan(cut_path)
     assert s2.messages == s.last_trial_message + 1  # the orphans are gone
-    assert [r["trial"] for r in s2.trials] == [0, 1]
+    assert [r.trial for r in s2.trials] == [0, 1]
 
 
 def test_truncation_at_any_offset_recovers_a_prefix(tmp_path):
@@ -456,7 +411,7 @@ def test_corrupted_bytes_never_crash_the_reader(tmp_path, data):
     except LogError as exc:
         assert str(bad) in str(exc) and "\n" not in str(exc)
     else:
-        assert all(isinstance(r, dict) and "trial" in r for r in got)
+        assert all(isinstance(r, TrialRecord) for r in got)
 
 
 def test_foreign_and_missing_files(tmp_path):

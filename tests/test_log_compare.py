@@ -3,11 +3,14 @@ same; any other change to a message is a difference, named."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from test_log import HEADER, make_trial
 
 from graspexp.log import RunLog
 from graspexp.log.compare import diff_logs, log_trials
+from graspexp.records import Timing
 
 
 def _write(path, order, *, wall: float = 0.0, change: int | None = None):
@@ -17,10 +20,11 @@ def _write(path, order, *, wall: float = 0.0, change: int | None = None):
         for n, i in enumerate(order):
             tl, rec = trials[i]
             tl.trial = n  # numbered in the order written, as the main process does
-            rec = dict(rec, trial=n, worker=i % 2, worker_trial=i // 2, wall_s=wall + i)
-            rec["timing"] = {"physics_s": wall}
-            if i == change:
-                rec["density_value"] += 1e-12
+            rec = replace(
+                rec, worker=i % 2, worker_trial=i // 2, wall_s=wall + i,
+                timing=Timing(physics_s=wall),
+                density_value=rec.density_value + (1e-12 if i == change else 0.0),
+            )  # fmt: skip
             log.write_trial(tl, rec)
     return path
 

@@ -16,6 +16,7 @@ import pytest
 from graspexp import replay as replay_mod
 from graspexp.errors import GraspexpError, LogError
 from graspexp.log import RunLog, TrialLog, scan
+from graspexp.records import TrialRecord
 from graspexp.se3 import Pose, axis_angle_to_quat
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -73,20 +74,14 @@ def synthetic_log(path: Path, n: int = 3, chunk_size: int = 512 * 1024) -> None:
             tl.text(0.8, "done")
             log.write_trial(
                 tl,
-                {
-                    "trial": i,
-                    "seed": i,
-                    "mode": "empirical",
-                    "outcome": "e_r" if i == 1 else "s",
-                    "reason": "void_grasp" if i == 1 else "success",
-                    "grasp_in_object": grasp,
-                    "grasp_in_world": est @ grasp,
-                    "object_to_world_true": obj,
-                    "object_to_world_estimated": est,
-                    "density_value": 0.5,
-                    "wall_s": 0.1,
-                },
-            )
+                TrialRecord(
+                    outcome="e_r" if i == 1 else "s",
+                    reason="void_grasp" if i == 1 else "success",
+                    mode="empirical", seed=i, grasp_in_object=grasp, grasp_in_world=est @ grasp,
+                    object_to_world_true=obj, object_to_world_estimated=est, density_value=0.5,
+                    wall_s=0.1,
+                ),
+            )  # fmt: skip
 
 
 def recorded_rows(rrd: Path) -> dict[str, list[dict]]:
@@ -264,8 +259,8 @@ def test_replay_values_on_the_log_timeline(tmp_path):
     out = tmp_path / "replay.rrd"
     replay_mod.replay(log, out)
     rows = recorded_rows(out)
-    starts = {t["trial"]: round(t["t_start_s"] * 1e9) for t in scan(log).trials}
-    ends = {t["trial"]: round((t["t_start_s"] + t["sim_s"]) * 1e9) for t in scan(log).trials}
+    starts = {t.trial: round(t.t_start_s * 1e9) for t in scan(log).trials}
+    ends = {t.trial: round((t.t_start_s + t.sim_s) * 1e9) for t in scan(log).trials}
     k, i = 2, 1  # the third motion sample (t = 0.5 s) of trial 1
     t = starts[i] + 500_000_000
     joint = at(rows["/joints/joint3"], t)

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from graspexp import report
+from graspexp.records import TrialRecord
 from graspexp.report import Counts
 
 # The rates printed in the paper's Figure 15, to check eqs. 17 and 18 against its own counts.
@@ -33,13 +34,13 @@ def test_rates_reproduce_the_papers_from_its_counts(key, rates):
 def records(**n):
     out = []
     for outcome, k in n.items():
-        out += [{"outcome": outcome, "reason": f"{outcome}_why", "mode": "initial"}] * k
+        out += [TrialRecord(outcome, f"{outcome}_why")] * k
     return out
 
 
 def test_counts_and_reasons():
     recs = records(s=3, e_r=2, e_p=5, ignored=4)
-    recs.append({"outcome": "e_p", "reason": "planner_collision_floor", "mode": "initial"})
+    recs.append(TrialRecord("e_p", "planner_collision_floor"))
     summary = report.summarize(recs)
     assert (summary["s"], summary["e_r"], summary["e_p"], summary["ignored"]) == (3, 2, 6, 4)
     assert summary["r_rp"] == pytest.approx(3 / 11)
@@ -51,8 +52,8 @@ def test_counts_and_reasons():
 
 def test_empty_rates_are_none_and_bad_outcomes_fail():
     assert Counts().r_rp is None and Counts().r_r is None
-    with pytest.raises(ValueError, match="unknown outcome"):
-        Counts.of([{"outcome": "success"}])
+    with pytest.raises(ValueError, match="outcome 'success' is not one of"):
+        Counts.of([TrialRecord("success", "why")])
 
 
 def test_table_formats_agree():

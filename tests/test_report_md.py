@@ -5,12 +5,14 @@ import pytest
 
 from graspexp import report_md
 from graspexp.errors import GraspexpError
+from graspexp.records import TrialRecord
 from graspexp.run_data import RunData
 
 
 def test_rates_outside_their_interval_are_named_against_the_papers():
     def run(s, e_r, e_p, row="initial"):
-        recs = [{"outcome": o} for o, n in (("s", s), ("e_r", e_r), ("e_p", e_p)) for _ in range(n)]
+        counts = (("s", s), ("e_r", e_r), ("e_p", e_p))
+        recs = [TrialRecord(o, "why") for o, n in counts for _ in range(n)]
         return RunData("pan", row, recs, None)
 
     # The paper's pan initial row: 200 / 2201 (0.091) and 200 / 570 (0.351).
@@ -26,10 +28,10 @@ def test_rates_outside_their_interval_are_named_against_the_papers():
 
 
 def test_findings_count_the_supervisors_moves():
-    recs = [{"outcome": "e_p", "reason": "planner_collision_floor"} for _ in range(5)]
-    recs[4]["supervisor_moves_object"] = "no executable grasp"
-    moved = {"supervisor_moves_object": "out of reach"}
-    recs.append({"outcome": "ignored", "reason": "no_ik", **moved})
+    recs = [TrialRecord("e_p", "planner_collision_floor") for _ in range(4)]
+    recs.append(TrialRecord("e_p", "planner_collision_floor",
+                            supervisor_moves_object="no executable grasp"))  # fmt: skip
+    recs.append(TrialRecord("ignored", "no_ik", supervisor_moves_object="out of reach"))
     runs = {"pan": {"initial": RunData("pan", "initial", recs, None)}}
     text = "\n".join(report_md._findings_section(runs, {}))
     assert "the supervisor moved the object 2 times (" in text
@@ -40,8 +42,7 @@ def ft_records():
     """F/T collisions with the true contacts logged, and two trials of other kinds."""
 
     def ft(*contacts):
-        return {"outcome": "e_r", "reason": "ft_collision",
-                "ft_collision": {"true_contacts": list(contacts)}}  # fmt: skip
+        return TrialRecord("e_r", "ft_collision", ft_collision={"true_contacts": list(contacts)})
 
     return [
         ft("finger_left_pad/floor", "finger_right_pad/floor"),
@@ -49,8 +50,8 @@ def ft_records():
         ft("finger_left_plate/object_hull_3", "finger_right_pad/floor"),
         ft("gripper_housing/floor", "finger_left_pad/floor"),
         ft(),
-        {"outcome": "e_r", "reason": "void_grasp"},
-        {"outcome": "s", "reason": "success"},
+        TrialRecord("e_r", "void_grasp"),
+        TrialRecord("s", "success"),
     ]
 
 

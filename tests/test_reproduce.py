@@ -16,11 +16,11 @@ from graspexp import experiment, findings, report_md, reproduce
 from graspexp.density import GraspDensity
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.log import read_trials
-from graspexp.report import MODES, PAPER_COUNTS, Counts
+from graspexp.records import MODES, OUTCOMES, Timing, TrialRecord
+from graspexp.report import PAPER_COUNTS, Counts
 from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
 
 REPO = Path(__file__).resolve().parent.parent
-OUTCOMES = ("s", "e_r", "e_p", "ignored")
 #: Outcome probabilities of the stand-in robot per mode (s, e_r, e_p, ignored).
 FAKE_P = {
     "initial": (0.2, 0.25, 0.45, 0.1),
@@ -49,13 +49,11 @@ class FakeGraspRunner:
         tilt = axis_angle_to_quat(np.array([1.0, 0, 0]), 0.02)
         est = Pose(true.position + np.array([0.004, 0.0, 0.0]), quat_mul(true.quaternion, tilt))
         tlog.state(0.1, "estimate_pose", "ok", "sample_grasp")
-        return {
-            "outcome": outcome, "reason": REASONS[outcome],
-            "grasp_in_object": Pose(p[0], q[0]), "grasp_in_world": None,
-            "object_to_world_true": true, "object_to_world_estimated": est,
-            "density_value": 1.0, "sim_s": 2.0, "wall_s": 0.01,
-            "timing": {"physics_s": 0.004, "perception_s": 0.003, "planning_s": 0.002},
-        }  # fmt: skip
+        return TrialRecord(
+            outcome=outcome, reason=REASONS[outcome], grasp_in_object=Pose(p[0], q[0]),
+            object_to_world_true=true, object_to_world_estimated=est, density_value=1.0,
+            sim_s=2.0, timing=Timing(physics_s=0.004, perception_s=0.003, planning_s=0.002),
+        )  # fmt: skip
 
 
 def make_fake(spec, worker):
@@ -188,7 +186,7 @@ def test_an_object_without_success_stops_after_its_initial_row(tmp_path):
     assert not (out / "knife" / "empirical").exists()
     assert not experiment.density_path(out / "knife", "empirical").exists()
     knife = read_trials(out / "knife" / "initial" / "trials.mcap")
-    assert len(knife) == 200 and not any(r["outcome"] == "s" for r in knife)
+    assert len(knife) == 200 and not any(r.outcome == "s" for r in knife)
     text = (out / "report.md").read_text()
     assert f"knife: the initial density gave no success in {len(knife)} trials" in text
     assert "knife: no counted trial in the empirical row(s)" in text

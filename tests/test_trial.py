@@ -6,6 +6,7 @@ single, very narrow kernel: the trial's grasp is the staged one.
 """
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,15 +25,19 @@ ACROSS_HANDLE = quat_mul(TOP_DOWN, axis_angle_to_quat([0, 0, 1], np.pi / 2))
 
 @pytest.fixture(scope="module")
 def config():
-    cfg, platform, fsm = load_experiment()
-    return {
-        "experiment": cfg.model_dump(mode="json"),
-        "platform": platform.model_dump(mode="json"),
-        "fsm": str(fsm),
-    }
+    return load_experiment()
 
 
-def staged(tmp_path: Path, config: dict, grasp_position, quaternion=ACROSS_HANDLE, mode="initial",
+def with_platform(config, **sections):
+    """The config with platform sections' fields replaced: with_platform(c, ft={"k": v})."""
+    platform = config.platform.model_copy(update={
+        name: getattr(config.platform, name).model_copy(update=fields)
+        for name, fields in sections.items()
+    })  # fmt: skip
+    return config.model_copy(update={"platform": platform})
+
+
+def staged(tmp_path: Path, config, grasp_position, quaternion=ACROSS_HANDLE, mode="initial",
            weights=None):  # fmt: skip
     path = tmp_path / "density.npz"
     GraspDensity(
@@ -57,9 +62,9 @@ def run_one(runner, seed=1):
 def test_handle_grasp_succeeds_and_lifts_the_pan(tmp_path, config):
     runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
     rec, tlog = run_one(runner)
-    assert (rec["outcome"], rec["reason"]) == ("s", "success")
-    assert rec["path"] == ["sample_grasp", "plan", "approach", "close", "lift", "drop", "success"]
-    assert rec["payload_mass"] == pytest.approx(runner.obj.mass, rel=0.1)
+    assert (rec.outcome, rec.reason) == ("s", "success")
+    assert rec.path == ("sample_grasp", "plan", "approach", "close", "lift", "drop", "success")
+    assert rec.payload_mass == pytest.approx(runner.obj.mass, rel=0.1)
     # After the drop the next trial estimates the pose anew.
     assert runner.start == "estimate_pose"
     topics = {m[0] for m in tlog.messages}
@@ -69,20 +74,20 @@ def test_handle_grasp_succeeds_and_lifts_the_pan(tmp_path, config):
 def test_grasp_into_the_floor_is_a_planner_error(tmp_path, config):
     runner = staged(tmp_path, config, [0.0, 0.15, -0.04])
     rec, _ = run_one(runner)
-    assert (rec["outcome"], rec["reason"]) == ("e_p", "planner_collision_floor")
-    assert rec["sim_s"] == 0.0  # rejected before the arm moved
+    assert (rec.outcome, rec.reason) == ("e_p", "planner_collision_floor")
+    assert rec.sim_s == 0.0  # rejected before the arm moved
     assert runner.start == "sample_grasp"  # the object did not move: same estimate, new grasp
 
 
 def test_grasp_into_the_pan_bottom_is_a_planner_error(tmp_path, config):
     rec, _ = run_one(staged(tmp_path, config, [0.0, 0.0, 0.0]))
-    assert (rec["outcome"], rec["reason"]) == ("e_p", "planner_collision_object")
+    assert (rec.outcome, rec.reason) == ("e_p", "planner_collision_object")
 
 
 def test_grasp_into_thin_air_is_void(tmp_path, config):
     rec, _ = run_one(staged(tmp_path, config, [0.0, 0.30, 0.03]))
-    assert (rec["outcome"], rec["reason"]) == ("e_r", "void_grasp")
-    assert rec["path"][-2] == "close"
+    assert (rec.outcome, rec.reason) == ("e_r", "void_grasp")
+    assert rec.path[-2] == "close"
 
 
 def test_a_wrong_estimate_drives_the_fingers_into_the_handle_ft_collision(tmp_path, config):
@@ -91,8 +96,8 @@ def test_a_wrong_estimate_drives_the_fingers_into_the_handle_ft_collision(tmp_pa
     # The estimate lies 3 cm too low: the planner sees a free grasp, the fingers hit the handle.
     runner.estimate = Pose(true.position - np.array([0.0, 0.0, 0.03]), true.quaternion)
     rec, tlog = run_one(runner)
-    assert (rec["outcome"], rec["reason"]) == ("e_r", "ft_collision")
-    assert rec["path"][-2] == "approach"
+    assert (rec.outcome, rec.reason) == ("e_r", "ft_collision")
+    assert rec.path[-2] == "approach"
     logged = [m[3]["message"] for m in tlog.messages if m[0] == "/graspexp/log"]
     assert any("F/T collision" in text for text in logged)
     # The collision was caught early: the pan barely moved.
@@ -112,10 +117,10 @@ def test_a_real_trial_logs_reads_back_and_replays(tmp_path, config):
     rec, tlog = run_one(runner)
     log = tmp_path / "trials.mcap"
     with RunLog(log, {"object": "pan", "mode": "initial", "seed": 0}) as run_log:
-        stored = run_log.write_trial(tlog, {**rec, "trial": 0, "seed": 1, "mode": "initial"})
+        stored = run_log.write_trial(tlog, replace(rec, seed=1))
     (back,) = read_trials(log)
-    assert back == stored and back["outcome"] == "s"
-    assert back["grasp_in_object"]["position"] == pytest.approx([0.0, 0.15, 0.019], abs=0.005)
+    assert back == stored and back.outcome == "s" and back.trial == 0
+    assert back.grasp_in_object.position == pytest.approx([0.0, 0.15, 0.019], abs=0.005)
     n_joints = sum(1 for _ in read_messages(log, ["/graspexp/joints"]))
     assert n_joints == sum(1 for m in tlog.messages if m[0] == "/graspexp/joints") > 50
     rrd = tmp_path / "trial.rrd"
@@ -136,25 +141,27 @@ def test_best_achievable_skips_unreachable_modes(tmp_path, config):
         np.stack([from_below, ACROSS_HANDLE]), mode="best_achievable", weights=[10.0, 1.0],
     )  # fmt: skip
     rec, _ = run_one(runner)
-    assert (rec["outcome"], rec["reason"]) == ("s", "success")
-    assert rec["candidate_rank"] > 0  # the likelier grasps from below were passed over
-    top_down = rec["grasp_in_world"]
+    assert (rec.outcome, rec.reason) == ("s", "success")
+    assert rec.candidate_rank > 0  # the likelier grasps from below were passed over
+    top_down = rec.grasp_in_world
     assert top_down.apply(np.array([0.0, 0.0, 1.0]))[2] < top_down.position[2]  # +z points down
 
 
 def test_estimate_pose_from_the_cameras_logs_the_stereo_pair(tmp_path, config):
-    cfg = {**config, "experiment": {**config["experiment"], "log": {"sample_period_s": 0.04,
-                                                                     "images": True}}}  # fmt: skip
+    log = config.experiment.log.model_copy(update={"images": True})
+    cfg = config.model_copy(
+        update={"experiment": config.experiment.model_copy(update={"log": log})}
+    )
     runner = staged(tmp_path, cfg, [0.0, 0.15, 0.019])
     true = runner.estimate
     runner.estimate, runner.start = None, "estimate_pose"
     rec, tlog = run_one(runner)
-    assert rec["path"][:2] == ["estimate_pose", "sample_grasp"]
-    est = rec["object_to_world_estimated"]
+    assert rec.path[:2] == ("estimate_pose", "sample_grasp")
+    est = rec.object_to_world_estimated
     assert np.linalg.norm(est.position - true.position) < 0.005
     images = [m for m in tlog.messages if m[0].startswith("/camera/")]
     assert {m[0] for m in images} == {"/camera/stereo_left/image", "/camera/stereo_right/image"}
-    assert rec["timing"]["perception_s"] > 0
+    assert rec.timing.perception_s > 0
 
 
 def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_anew(
@@ -168,7 +175,7 @@ def test_an_unchanged_scene_keeps_its_estimate_and_a_moved_object_is_estimated_a
     def estimate():
         ctx = TrialContext(TrialLog(0), np.random.default_rng(0), float(runner.scene.data.time))
         assert runner.estimate_pose(ctx) == "ok"
-        return runner.estimate, ctx.events.get("perception", {})
+        return runner.estimate, ctx.perception or {}
 
     first, ev = estimate()
     assert not ev.get("unchanged_scene")
@@ -195,7 +202,7 @@ def test_an_object_still_in_the_fingers_is_let_go_and_seen_at_rest(tmp_path, con
 
     runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
     rec, _ = run_one(runner)
-    assert rec["outcome"] == "s"
+    assert rec.outcome == "s"
     # Stage a grasp that holds: the same handle grasp, lifted, then a new estimate.
     runner.estimate = runner.scene.object_pose()
     runner.start = "sample_grasp"
@@ -251,9 +258,9 @@ def test_the_supervisor_moves_an_object_that_offers_no_executable_grasp(
     monkeypatch.setattr(supervisor_module, "MAX_IDLE_STREAK", 3)
     runner = staged(tmp_path, config, [0.0, 0.15, -0.04])  # into the floor: always E_p
     recs = [run_one(runner, seed)[0] for seed in range(3)]
-    assert [r["reason"] for r in recs] == ["planner_collision_floor"] * 3
-    assert "supervisor_moves_object" not in recs[0] and "supervisor_moves_object" not in recs[1]
-    assert recs[2]["supervisor_moves_object"] == "no executable grasp"
+    assert [r.reason for r in recs] == ["planner_collision_floor"] * 3
+    assert recs[0].supervisor_moves_object is None and recs[1].supervisor_moves_object is None
+    assert recs[2].supervisor_moves_object == "no executable grasp"
     assert runner.relocate and runner.supervisor.idle_streak == 0
 
 
@@ -262,15 +269,14 @@ def test_a_collision_the_ft_sensor_misses_is_seen_by_the_supervisor(tmp_path, co
     With an F/T sensor blind to it (thresholds out of reach) the approach ends, and the
     supervisor sees a finger plate touching the object: the trial ends supervisor_collision
     (E_r) after the approach, naming the contact."""
-    ft = {**config["platform"]["ft"], "force_threshold_n": 1e6, "torque_threshold_nm": 1e6}
-    blind = {**config, "platform": {**config["platform"], "ft": ft}}
+    blind = with_platform(config, ft={"force_threshold_n": 1e6, "torque_threshold_nm": 1e6})
     runner = staged(tmp_path, blind, [0.0, 0.15, 0.019])
     true = runner.estimate
     runner.estimate = Pose(true.position - np.array([0.035, 0.0, 0.0]), true.quaternion)
     rec, _ = run_one(runner)
-    assert (rec["outcome"], rec["reason"]) == ("e_r", "supervisor_collision")
-    assert rec["path"][-2] == "approach" and "ft_collision" not in rec
-    contacts = rec["supervisor"]["contacts"]
+    assert (rec.outcome, rec.reason) == ("e_r", "supervisor_collision")
+    assert rec.path[-2] == "approach" and rec.ft_collision is None
+    contacts = rec.supervisor["contacts"]
     assert any(c.startswith("finger_left_plate/object_") for c in contacts), contacts
     assert runner.start == "estimate_pose"
 
@@ -287,7 +293,7 @@ def test_an_object_dropped_out_of_the_area_is_moved_by_the_supervisor(
     area = sup.platform.drop_area.model_copy(update={"x": (0.30, 0.36)})
     sup.platform = sup.platform.model_copy(update={"drop_area": area})
     rec, _ = run_one(runner)
-    assert (rec["outcome"], rec["reason"]) == ("s", "success") and "drop" in rec["path"]
+    assert (rec.outcome, rec.reason) == ("s", "success") and "drop" in rec.path
     assert "outside" in sup.check_placement(np.random.default_rng(0))
     assert runner.relocate
     drops = []
@@ -302,14 +308,14 @@ def test_an_object_dropped_out_of_the_area_is_moved_by_the_supervisor(
     assert len(drops) == 1 and drops[0].ok
     centre = drops[0].object_pose.apply(runner.obj.mesh.centroid)
     assert 0.30 <= centre[0] <= 0.36
-    assert rec["path"][0] == "estimate_pose"
+    assert rec.path[0] == "estimate_pose"
 
 
 def test_an_object_dropped_in_the_area_stays_where_it_lands(tmp_path, config):
     """The same trial with the area as configured: nothing to move."""
     runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
     rec, _ = run_one(runner)
-    assert rec["outcome"] == "s" and "drop" in rec["path"]
+    assert rec.outcome == "s" and "drop" in rec.path
     assert runner.supervisor.check_placement(np.random.default_rng(0)) == ()
     assert not runner.relocate
 
@@ -328,7 +334,7 @@ def test_the_supervisor_moves_an_object_out_of_reach_after_a_streak_of_no_ik(
     for seed in range(3):
         recs.append(run_one(runner, seed)[0])
         assert runner.relocate == (seed == 2)
-    assert [r["reason"] for r in recs] == ["no_ik"] * 3
-    assert "supervisor_moves_object" not in recs[0] and "supervisor_moves_object" not in recs[1]
-    assert recs[2]["supervisor_moves_object"] == "out of reach"
+    assert [r.reason for r in recs] == ["no_ik"] * 3
+    assert recs[0].supervisor_moves_object is None and recs[1].supervisor_moves_object is None
+    assert recs[2].supervisor_moves_object == "out of reach"
     assert runner.relocate and runner.supervisor.no_ik_streak == 0

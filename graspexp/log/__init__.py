@@ -47,7 +47,6 @@ from graspexp.log.schema import (
     JOINTS_TOPIC,
     MAGIC,
     PLAN_TOPIC,
-    POSE_FIELDS,
     POSE_TOPIC_PREFIX,
     PROFILE,
     RESUME_METADATA,
@@ -60,7 +59,6 @@ from graspexp.log.schema import (
     TRIAL_GAP_NS,
     TRIAL_SCHEMA,
     TRIAL_TOPIC,
-    normalize_trial_record,
     schema_for_topic,
 )
 from graspexp.log.trial_log import TrialLog
@@ -74,7 +72,6 @@ __all__ = [
     "JOINTS_TOPIC",
     "MAGIC",
     "PLAN_TOPIC",
-    "POSE_FIELDS",
     "POSE_TOPIC_PREFIX",
     "PROFILE",
     "RESUME_METADATA",
@@ -94,7 +91,6 @@ __all__ = [
     "TrialSlice",
     "foxglove_pose",
     "foxglove_time",
-    "normalize_trial_record",
     "pose_from_foxglove",
     "read_header",
     "read_messages",

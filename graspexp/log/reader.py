@@ -18,6 +18,7 @@ from mcap.stream_reader import StreamReader
 from graspexp.errors import LogError
 from graspexp.log.encoding import _decode_header
 from graspexp.log.schema import MAGIC, PROFILE, RESUME_METADATA, RUN_METADATA, TRIAL_TOPIC
+from graspexp.records import RecordError, TrialRecord
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ class LogScan:
     path: Path
     header: dict | None
     resumes: list[dict]
-    trials: list[dict]
+    trials: list[TrialRecord]
     messages: int
     finished: bool
     damage: str | None
@@ -208,7 +209,7 @@ def scan(path: str | Path) -> LogScan:
     reader = _Reader(path)
     header = None
     resumes: list[dict] = []
-    trials: dict[int, dict] = {}
+    trials: dict[int, TrialRecord] = {}
     n = 0
     last = -1
     for kind, a, b in reader.records():
@@ -228,7 +229,11 @@ def scan(path: str | Path) -> LogScan:
             if not isinstance(idx, int) or isinstance(idx, bool):
                 reader.damage = "undecodable trial record"
                 break
-            trials.setdefault(idx, rec)
+            if idx not in trials:
+                try:
+                    trials[idx] = TrialRecord.from_json(rec)
+                except RecordError as exc:
+                    raise LogError(f"{reader.path}: trial {idx}: {exc}") from None
             last = n - 1
     return LogScan(
         path=reader.path,
@@ -242,7 +247,7 @@ def scan(path: str | Path) -> LogScan:
     )
 
 
-def read_trials(path: str | Path) -> list[dict]:
+def read_trials(path: str | Path) -> list[TrialRecord]:
     """The complete trial records of a log (possibly damaged), sorted by trial index, each index
     once. LogError for a missing, non-MCAP or foreign file."""
     return scan(path).trials

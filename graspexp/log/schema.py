@@ -7,15 +7,9 @@ schema_for_topic give a topic's). graspexp's own schemas (``graspexp.*``) carry 
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Sequence
 
-import numpy as np
-
-from graspexp.log.encoding import to_json_value
-from graspexp.records import MODES, OUTCOMES
-from graspexp.se3 import Pose
+from graspexp.records import MODES, OUTCOMES, POSE_FIELDS
 
 FORMAT = "graspexp.log/1"
 PROFILE = "graspexp"
@@ -36,12 +30,6 @@ IMAGE_TOPIC_FMT = "/camera/{}/image"
 
 RUN_METADATA = "graspexp.run"
 RESUME_METADATA = "graspexp.resume"
-POSE_FIELDS = (
-    "grasp_in_object",
-    "grasp_in_world",
-    "object_to_world_true",
-    "object_to_world_estimated",
-)
 
 
 def _num(desc: str = "") -> dict:
@@ -269,61 +257,3 @@ def schema_for_topic(topic: str) -> str | None:
     if topic.startswith("/camera/") and topic.endswith("/image"):
         return "foxglove.CompressedImage"
     return None
-
-
-# ------------------------------------------------------------------------ trial record
-
-
-def _pose_field(name: str, value: Any) -> dict | None:
-    if value is None:
-        return None
-    if isinstance(value, Pose):  # as Pose.to_dict() reads it
-        p = np.asarray(value.position, dtype=float).reshape(3)
-        q = np.asarray(value.quaternion, dtype=float).reshape(4)
-    elif isinstance(value, Mapping) and set(value) == {"position", "quaternion"}:
-        p = np.asarray(value["position"], dtype=float)
-        q = np.asarray(value["quaternion"], dtype=float)
-    else:
-        raise ValueError(f"trial record {name}: expected a Pose or {{position, quaternion}}")
-    if p.shape != (3,) or q.shape != (4,):
-        raise ValueError(f"trial record {name}: position (3,) and quaternion (4,) must be finite")
-    position, quaternion = p.tolist(), q.tolist()
-    if not all(map(math.isfinite, position + quaternion)):
-        raise ValueError(f"trial record {name}: position (3,) and quaternion (4,) must be finite")
-    if abs(math.sqrt(q.dot(q)) - 1.0) > 1e-6:  # np.linalg.norm's arithmetic for a vector
-        raise ValueError(f"trial record {name}: quaternion (w, x, y, z) is not unit")
-    return {"position": position, "quaternion": quaternion}
-
-
-def normalize_trial_record(record: Mapping[str, Any]) -> dict:
-    """The trial record as stored: checked against TRIAL_SCHEMA's required fields, poses as
-    {position, quaternion (w, x, y, z)}; ValueError naming the bad field."""
-    missing = [k for k in TRIAL_SCHEMA["required"] if k not in record]
-    if missing:
-        raise ValueError(f"trial record misses {', '.join(missing)}")
-    # the poses are converted (and checked) by _pose_field below, in their places in the record
-    out = {str(k): None if k in POSE_FIELDS else to_json_value(v) for k, v in record.items()}
-    trial = record["trial"]
-    if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or trial < 0:
-        raise ValueError(f"trial record: trial must be an index >= 0, got {trial!r}")
-    seed = out["seed"]
-    if not (
-        (isinstance(seed, int) and not isinstance(seed, bool))
-        or (isinstance(seed, list) and all(isinstance(s, int) for s in seed))
-    ):
-        raise ValueError(f"trial record: seed must be an int or a list of ints, got {seed!r}")
-    if out["mode"] not in MODES:
-        raise ValueError(f"trial record: mode {out['mode']!r} is not one of {MODES}")
-    if out["outcome"] not in OUTCOMES:
-        raise ValueError(f"trial record: outcome {out['outcome']!r} is not one of {OUTCOMES}")
-    if not isinstance(out["reason"], str) or not out["reason"]:
-        raise ValueError("trial record: reason must be a non-empty string")
-    for name in POSE_FIELDS:
-        out[name] = _pose_field(name, record[name])
-    dv = out["density_value"]
-    if dv is not None and not isinstance(dv, (int, float)):
-        raise ValueError(f"trial record: density_value must be a number or null, got {dv!r}")
-    wall = out["wall_s"]
-    if not isinstance(wall, (int, float)) or isinstance(wall, bool) or wall < 0:
-        raise ValueError(f"trial record: wall_s must be a duration >= 0, got {wall!r}")
-    return out

@@ -33,6 +33,7 @@ import operator
 import os
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -60,11 +61,10 @@ from graspexp.log.schema import (
     SCHEMAS,
     TRIAL_GAP_NS,
     TRIAL_TOPIC,
-    normalize_trial_record,
     schema_for_topic,
 )
 from graspexp.log.trial_log import TrialLog
-from graspexp.records import MODES
+from graspexp.records import MODES, TrialRecord
 
 
 class RunLog:
@@ -113,7 +113,7 @@ class RunLog:
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, tuple[int, int]] = {}  # topic -> (channel id, _PLAIN...)
-        self._trials: dict[int, dict] = {}
+        self._trials: dict[int, TrialRecord] = {}
         self._clock_ns = 0
         self._closed = False
         self.recovered = 0
@@ -162,7 +162,7 @@ class RunLog:
                     )
         self.header = stored if stored is not None else session
         self.damage = old.damage
-        keep = {t["trial"] for t in old.trials}
+        keep = {t.trial: t for t in old.trials}
         last = old.last_trial_message
         tmp = self.path.with_name(self.path.name + ".tmp")
         self._file = tmp.open("wb")
@@ -181,12 +181,11 @@ class RunLog:
             sc, rec = payload
             assert isinstance(rec, Message)
             if ch.topic == TRIAL_TOPIC:
-                record = json.loads(rec.data)
-                idx = record["trial"]
+                idx = json.loads(rec.data)["trial"]
                 if idx in seen or idx not in keep:
                     continue
                 seen.add(idx)
-                self._trials[idx] = record
+                self._trials[idx] = keep[idx]
                 self._clock_ns = max(self._clock_ns, rec.log_time + TRIAL_GAP_NS)
             name = sc.name if sc is not None else schema_for_topic(ch.topic) or ""
             self._raw_message(ch.topic, name, sc, rec.log_time, rec.publish_time, rec.data)
@@ -217,7 +216,7 @@ class RunLog:
     # ------------------------------------------------------------------ state
 
     @property
-    def trials(self) -> list[dict]:
+    def trials(self) -> list[TrialRecord]:
         """Every trial record in this log (recovered and written), sorted by index."""
         return [self._trials[k] for k in sorted(self._trials)]
 
@@ -242,32 +241,21 @@ class RunLog:
         """An empty TrialLog for trial index `trial`."""
         return TrialLog(trial)
 
-    def write_trial(self, trial_log: TrialLog, record: Mapping[str, Any]) -> dict:
+    def write_trial(self, trial_log: TrialLog, record: TrialRecord) -> TrialRecord:
         """Write one trial's messages and its record, then end the chunk and flush.
 
-        record: the /graspexp/trial fields (TRIAL_SCHEMA; `trial` must equal trial_log.trial
-        and not be logged yet). `wall_s` defaults to the wall time since the TrialLog was made;
-        `sim_s` to its latest message time; `t_start_s` is set to the run clock. Returns the
-        record as stored. ValueError for a bad record, LogError for a duplicate index.
+        The record is stored as trial trial_log.trial (which must not be logged yet), with
+        `sim_s` at least its latest message time and `t_start_s` the run clock. Returns the
+        record as stored. LogError for a duplicate index.
         """
         if self._closed:
             raise ValueError(f"{self.path}: log is closed")
-        rec = dict(record)
-        rec.setdefault("trial", trial_log.trial)
-        rec.setdefault("wall_s", time.perf_counter() - trial_log.started_wall)
-        if rec["trial"] != trial_log.trial:
-            raise ValueError(
-                f"trial record {rec['trial']} given with the messages of {trial_log.trial}"
-            )
-        rec = normalize_trial_record(rec)
-        idx = rec["trial"]
+        idx = trial_log.trial
         if idx in self._trials:
             raise LogError(f"{self.path}: trial {idx} is already logged")
-        sim_s = float(rec.get("sim_s") or 0.0)
-        sim_s = max(sim_s, trial_log.duration)
-        rec["sim_s"] = sim_s
-        rec["t_start_s"] = self._clock_ns / 1e9
+        sim_s = max(float(record.sim_s), trial_log.duration)
         start = self._clock_ns
+        rec = replace(record, trial=idx, sim_s=sim_s, t_start_s=start / 1e9)
         add = self._writer.add_message
         topics = self._topics
         for topic, t, wall_ns, payload in sorted(trial_log.messages, key=_MESSAGE_TIME):
@@ -277,7 +265,7 @@ class RunLog:
                 payload = _stamped(payload, log_time, kind)
             add(cid, log_time, orjson.dumps(payload, _json_default, _ORJSON_OPTIONS), wall_ns)
         end = start + round(sim_s * 1e9)
-        add(self._topic(TRIAL_TOPIC)[0], end, _dumps(rec), time.time_ns())
+        add(self._topic(TRIAL_TOPIC)[0], end, _dumps(rec.to_json()), time.time_ns())
         self._clock_ns = end + TRIAL_GAP_NS
         self._trials[idx] = rec
         self._sync()
