@@ -271,7 +271,7 @@ def perceive_cmd(
     """Drop OBJECT N times, estimate its pose from the stereo pair, print the error statistics."""
     import json
 
-    from graspexp.vision.evaluate import perceive
+    from graspexp.perceive import perceive
 
     summary, lines = perceive(obj, drops, seed, out)
     if as_json:

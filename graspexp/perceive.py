@@ -10,8 +10,16 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 
+from graspexp.errors import GraspexpError
+from graspexp.objects import load_object
+from graspexp.robot import Robot
+from graspexp.scene import build_scene
+from graspexp.supervisor import Supervisor
+from graspexp.vision.perception import Perception
+from graspexp.vision.pictures import overlay
 from graspexp.vision.pose import pose_error
 
 __all__ = ["perceive", "summarize"]
@@ -47,16 +55,6 @@ def perceive(
     stereo view each time; returns the summary and one line per drop. With `out`, writes
     `drop_<i>_left.png`/`_right.png` (edges in yellow, the aligned visible model in green,
     red when the estimate failed) and `perceive.json`."""
-    import cv2
-
-    from graspexp.errors import GraspexpError
-    from graspexp.objects import load_object
-    from graspexp.robot import Robot
-    from graspexp.scene import build_scene
-    from graspexp.supervisor import Supervisor
-    from graspexp.vision.perception import Perception
-    from graspexp.vision.pictures import overlay
-
     if drops < 1:
         raise GraspexpError(f"--drops must be at least 1, got {drops}")
     obj = load_object(name)

@@ -24,14 +24,14 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "graspexp"
 
-#: The modules that must not see the truth, relative to graspexp/. vision/evaluate.py (the
-#: `graspexp perceive` command) is not one of them: it is the supervisor's measure of
-#: perception, and no module of perception imports it (checked below).
+#: The modules that must not see the truth, relative to graspexp/. (perceive.py, the
+#: `graspexp perceive` command, measures perception against the truth: no module of
+#: perception imports it, checked below.)
 ROBOT_SIDE = sorted(
     {"robot.py", "kinematics.py", "planner.py", "density.py"}
-    | {f"vision/{p.name}" for p in (PACKAGE / "vision").glob("*.py")} - {"vision/evaluate.py"}
+    | {f"vision/{p.name}" for p in (PACKAGE / "vision").glob("*.py")}
 )
-FORBIDDEN_IMPORTS = ("graspexp.supervisor", "graspexp.trial", "graspexp.vision.evaluate")
+FORBIDDEN_IMPORTS = ("graspexp.supervisor", "graspexp.trial", "graspexp.perceive")
 #: The object's true state, by the scene's accessors and ids.
 TRUTH = {"object_pose", "object_velocity", "object_qpos", "object_dof", "object_body"}
 #: The true contacts.
@@ -158,7 +158,7 @@ def test_the_checks_find_every_kind_of_violation():
         "from graspexp import supervisor": "imports graspexp.supervisor",
         "from .. import supervisor": "imports graspexp.supervisor",
         "from graspexp.trial import GraspTrials": "imports graspexp.trial",
-        "from . import evaluate": "imports graspexp.vision.evaluate",
+        "from .. import perceive": "imports graspexp.perceive",
         "pose = scene.object_pose()": "reads object_pose",
         "v = self.scene.object_velocity()": "reads object_velocity",
         "v = d.qvel[ids.object_dof]": "reads object_dof",

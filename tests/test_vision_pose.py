@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from graspexp import se3
-from graspexp.vision.evaluate import summarize
+from graspexp.perceive import summarize
 from graspexp.vision.hypotheses import _peak_bins
 from graspexp.vision.pose import pose_error
 

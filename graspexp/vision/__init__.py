@@ -24,7 +24,8 @@ poses), pose (PoseEstimator, pose_error) with its settings (pose_params) and sta
 (the model seen from a pose), hypotheses (the coarse search), refinement (yaw search,
 Gauss-Newton), judge (scores, failure tests) and edge_images (the 2-D edges' distance
 transforms); initial (edge grasps), perception (the entry point), pictures (Figures 7 and 11,
-overlays), evaluate (`graspexp perceive`), testscene (a small world for tests).
+overlays) and testscene (a small world for tests). The `graspexp perceive` command,
+which measures perception against the truth, lives outside vision/ (graspexp/perceive.py).
 """
 
 from graspexp.vision.perception import Perception, initial_density_for

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from graspexp import se3
+from graspexp.density import GraspDensity
 from graspexp.vision.descriptors import Descriptors
 
 __all__ = ["edge_grasps", "initial_density"]
@@ -62,7 +63,6 @@ def initial_density(
     max_particles: a random subset of descriptors is used when the count would exceed it.
     bandwidths: passed to GraspDensity (position_bandwidth, orientation_bandwidth).
     """
-    from graspexp.density import GraspDensity
 
     if len(model) == 0:
         raise ValueError("the visual model has no descriptors")

@@ -18,6 +18,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from graspexp.scene import build_scene
+from graspexp.stable_poses import stable_poses
 from graspexp.vision.camera import StereoCamera
 from graspexp.vision.descriptors import Descriptors
 from graspexp.vision.edges import EdgeParams
@@ -81,8 +83,6 @@ class Perception:
     def estimator(self) -> PoseEstimator:
         """The pose estimator; its view-aware model is loaded (or acquired) on first use."""
         if self._estimator is None:
-            from graspexp.stable_poses import stable_poses
-
             vm: ViewModel = view_model(
                 self.obj,
                 self.model,
@@ -161,7 +161,6 @@ class Perception:
 def initial_density_for(obj, rng: np.random.Generator, per_descriptor: int = 8, **bandwidths):
     """The initial density of `obj` (GraspDensity, object frame), building the platform scene
     to acquire (or to key the cache of) its visual model."""
-    from graspexp.scene import build_scene
 
     scene = build_scene(obj)
     try:
