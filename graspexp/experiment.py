@@ -38,7 +38,7 @@ from graspexp.log import RunLog, TrialLog, scan
 from graspexp.objects import load_object, object_config_path
 from graspexp.records import MODES, Timing, TrialRecord
 from graspexp.scene import build_scene
-from graspexp.se3 import quat_conj, quat_mul, quat_rotate
+from graspexp.se3 import Pose, quat_conj, quat_mul, quat_rotate
 from graspexp.trial import make_runner
 from graspexp.vision.perception import Perception
 
@@ -486,6 +486,14 @@ def symmetric_images(
     return np.concatenate(out_p), np.concatenate(out_q)
 
 
+def successful_grasps(records: list[TrialRecord]) -> list[Pose]:
+    """The grasps (in the object frame) of the successes, worker by worker in each worker's
+    order, not in the log's: the order in which workers finish depends on the machine's load,
+    and a seed and a worker count must fix the empirical density too."""
+    chains = sorted(records, key=lambda r: (r.worker, r.worker_trial))
+    return [r.grasp_in_object for r in chains if r.outcome == "s"]
+
+
 def learn(
     obj: str,
     *,
@@ -517,7 +525,7 @@ def learn(
     _refuse_existing(spec, resume)  # before building anything
     initial = ensure_initial_density(obj, initial_path, run_config)
     summary, records = run_with_records(spec, resume=resume, progress=progress)
-    grasps = [r.grasp_in_object for r in records if r.outcome == "s"]
+    grasps = successful_grasps(records)
     if not grasps:
         raise GraspexpError(
             f"{spec.log_path}: no successful grasp in {summary['trials']} trials: "

@@ -10,12 +10,15 @@ from collections import Counter
 from pathlib import Path
 
 import fake_runner
+import numpy as np
 import pytest
 
 from graspexp import experiment
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.experiment import RunSpec, trial_seed
 from graspexp.log import read_trials
+from graspexp.records import TrialRecord
+from graspexp.se3 import Pose
 
 HERE = Path(__file__).parent
 
@@ -60,6 +63,19 @@ def test_workers_are_reproducible(tmp_path):
     assert a == outcomes(tmp_path / "b")
     per_worker = Counter(w for w, _, _, o in a if o == "s")
     assert per_worker == {0: 4, 1: 4}
+
+
+def test_the_empirical_grasps_do_not_depend_on_which_worker_finished_first():
+    def rec(w, k, outcome):
+        g = Pose(np.array([w, k, 0.0]), np.array([1.0, 0, 0, 0]))
+        return TrialRecord(outcome, "r", worker=w, worker_trial=k, grasp_in_object=g)
+
+    chain0 = [rec(0, 0, "s"), rec(0, 1, "e_r"), rec(0, 2, "s")]
+    chain1 = [rec(1, 0, "s"), rec(1, 1, "s")]
+    one = experiment.successful_grasps([chain1[0], chain0[0], chain0[1], chain1[1], chain0[2]])
+    other = experiment.successful_grasps([*chain0, *chain1])
+    assert [tuple(g.position) for g in one] == [tuple(g.position) for g in other]
+    assert [tuple(g.position[:2]) for g in one] == [(0, 0), (0, 2), (1, 0), (1, 1)]
 
 
 def test_existing_log_needs_resume_and_bad_quotas_are_refused(tmp_path):
