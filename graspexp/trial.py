@@ -46,6 +46,15 @@ from graspexp.vision.pose import PoseEstimate
 #: by more than 1 level; moving the object by 0.1 mm changes about 40 by more than 8.)
 UNCHANGED_LEVELS = 8
 UNCHANGED_PIXELS = 4
+#: The planner's answers (planner.PLAN_STATUSES) as the plan state's events: a path blocked by
+#: the arm itself is a plan that found no path.
+PLAN_EVENTS = {
+    "ok": "ok",
+    "collision_floor": "collision_floor",
+    "collision_object": "collision_object",
+    "collision_self": "no_path",
+    "no_path": "no_path",
+}
 
 
 @dataclass
@@ -367,9 +376,7 @@ class GraspTrials:
         ctx.plan = res
         fields = {k: v for k, v in res.to_dict().items() if k != "status"}
         ctx.tlog.plan(float(self.scene.data.time) - ctx.t0, res.status, **fields)
-        if res.status == "collision_self":
-            return "no_path"
-        return res.status
+        return PLAN_EVENTS[res.status]
 
     def approach(self, ctx: TrialContext) -> str:
         """Open the fingers (the planner checked the approach with them open), follow the

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import ast
 import copy
 import itertools
+from pathlib import Path
 
 import pytest
 
+import graspexp.planner
+import graspexp.trial
 from graspexp.errors import FSMError
 from graspexp.fsm import StateMachine, load_default
 from graspexp.records import OUTCOMES
@@ -294,3 +298,48 @@ def test_yaml_boolean_event_names_are_explained(tmp_path):
         "initial: a\nstates:\n  a: {on: {ok: end, 'no': end}}\nterminal:\n  end: {outcome: s}\n"
     )
     assert StateMachine.from_yaml(path).events("a") == ("ok", "no")
+
+
+def _returned_events(function: ast.FunctionDef, tables: dict[str, dict]) -> set[str]:
+    """The event names a handler can return: string constants in its return statements (both
+    arms of a conditional), and the values of a module-level table it returns an item of."""
+    found: set[str] = set()
+
+    def values(node) -> set[str]:
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            return {node.value}
+        if isinstance(node, ast.IfExp):
+            return values(node.body) | values(node.orelse)
+        if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name):
+            return set(tables[node.value.id].values())
+        raise AssertionError(f"{function.name} returns {ast.unparse(node)}: not an event name")
+
+    for node in ast.walk(function):
+        if isinstance(node, ast.Return) and node.value is not None:
+            found |= values(node.value)
+    return found
+
+
+def test_every_event_the_table_declares_is_returned_by_its_handler():
+    """configs/fsm.yaml against graspexp/trial.py's handlers, read from the source: each state's
+    declared events are exactly those its handler can return (no dead transition, no event
+    the table would reject)."""
+    tree = ast.parse(Path(graspexp.trial.__file__).read_text())
+    tables = {
+        t.id: ast.literal_eval(node.value)
+        for node in tree.body
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Dict)
+        for t in node.targets
+    }
+    assert set(tables["PLAN_EVENTS"]) == set(graspexp.planner.PLAN_STATUSES)
+    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "GraspTrials"]
+    methods = {f.name: f for f in cls.body if isinstance(f, ast.FunctionDef)}
+    (handlers,) = [
+        n.value for n in ast.walk(methods["__init__"])
+        if isinstance(n, ast.Assign) and ast.unparse(n.targets[0]) == "self.handlers"
+    ]  # fmt: skip
+    by_state = {k.value: v.attr for k, v in zip(handlers.keys, handlers.values, strict=True)}
+    fsm = load_default()
+    assert set(by_state) == set(fsm.states)
+    for state, method in by_state.items():
+        assert _returned_events(methods[method], tables) == set(fsm.events(state)), state
