@@ -65,43 +65,12 @@ def _slice(ax, image, extent, title, xlabel, ylabel, outline=None):
     ax.tick_params(labelsize=7)
 
 
-def run_demo(out: Path, seed: int) -> list[str]:
-    """Build the cone density, sample and evaluate it, write `density.npz` and
-    `density_slices.png` (slices of the orientation-marginal density d_lambda and one slice at a
-    fixed orientation, as in Figure 3) into `out`; return the lines to print."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise DensityError(f"cannot create demo folder {out}: {exc.strerror}") from exc
-    rng = np.random.default_rng(seed)
-    d = cone_density(rng)
-
-    n_samples = 100_000
-    t0 = time.perf_counter()
-    sp, sq = d.sample(n_samples, rng)
-    t_sample = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    log_at_samples = d.log_evaluate(sp, sq)
-    t_eval = time.perf_counter() - t0
-    at_particles = d.evaluate(d.positions, d.quaternions)
-
-    res = 161
-    xs = np.linspace(-0.06, 0.06, res)
-    ys = np.linspace(0.0, 0.26, res)
+def _marginal_slices(axes, d: GraspDensity, xs, ys, cone_xy) -> None:
+    """Slices of the orientation-marginal density d_lambda: two planes across the cone, z = 0
+    and x = 0."""
+    theta = np.linspace(0.0, 2.0 * math.pi, 100)
     gx, gy = np.meshgrid(xs, ys)
     zeros = np.zeros_like(gx)
-    fig = Figure(figsize=(11, 7.5), dpi=110)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(2, 3)
-    theta = np.linspace(0.0, 2.0 * math.pi, 100)
-    cone_xy = (
-        np.concatenate([cone_radius(ys), -cone_radius(ys[::-1])]),
-        np.concatenate([ys, ys[::-1]]),
-    )
     hx, hz = np.meshgrid(xs, xs)
     for ax, plane_y in zip(axes[0, :2], (0.05, 0.21), strict=True):
         img = d.evaluate_position_marginal(np.stack([hx, np.full_like(hx, plane_y), hz], -1))
@@ -133,20 +102,10 @@ def run_demo(out: Path, seed: int) -> list[str]:
         "y (m)",
         cone_xy,
     )
-    theta_1 = side_grasp_quaternions(np.array([math.pi / 2]))[0]  # approaching along -z
-    t0 = time.perf_counter()
-    fixed = d.evaluate(np.stack([gx, gy, zeros], -1), theta_1)
-    t_slice = time.perf_counter() - t0
-    _slice(
-        axes[1, 1],
-        fixed,
-        (xs[0], xs[-1], ys[0], ys[-1]),
-        "$d([(x, y, 0), \\theta_1])$, $\\theta_1$: top-down side grasp",
-        "x (m)",
-        "y (m)",
-        cone_xy,
-    )
-    ax = axes[1, 2]
+
+
+def _samples_panel(fig, ax, sp: np.ndarray, log_at_samples: np.ndarray, xs, ys, cone_xy) -> None:
+    """3000 samples' (x, y), coloured by their log-density."""
     shown = slice(0, 3000)
     sc = ax.scatter(sp[shown, 0], sp[shown, 1], c=log_at_samples[shown], s=2, cmap="viridis")
     ax.plot(*cone_xy, color="0.3", lw=0.8)
@@ -157,12 +116,69 @@ def run_demo(out: Path, seed: int) -> list[str]:
     ax.set_xlabel("x (m)", fontsize=8)
     ax.tick_params(labelsize=7)
     fig.colorbar(sc, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
+
+
+def _figure(d: GraspDensity, sp: np.ndarray, log_at_samples: np.ndarray):
+    """The Figure 3-like picture; also the fixed-orientation slice (values, seconds)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    res = 161
+    xs = np.linspace(-0.06, 0.06, res)
+    ys = np.linspace(0.0, 0.26, res)
+    gx, gy = np.meshgrid(xs, ys)
+    fig = Figure(figsize=(11, 7.5), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 3)
+    cone_xy = (
+        np.concatenate([cone_radius(ys), -cone_radius(ys[::-1])]),
+        np.concatenate([ys, ys[::-1]]),
+    )
+    _marginal_slices(axes, d, xs, ys, cone_xy)
+    theta_1 = side_grasp_quaternions(np.array([math.pi / 2]))[0]  # approaching along -z
+    t0 = time.perf_counter()
+    fixed = d.evaluate(np.stack([gx, gy, np.zeros_like(gx)], -1), theta_1)
+    t_slice = time.perf_counter() - t0
+    _slice(
+        axes[1, 1],
+        fixed,
+        (xs[0], xs[-1], ys[0], ys[-1]),
+        "$d([(x, y, 0), \\theta_1])$, $\\theta_1$: top-down side grasp",
+        "x (m)",
+        "y (m)",
+        cone_xy,
+    )
+    _samples_panel(fig, axes[1, 2], sp, log_at_samples, xs, ys, cone_xy)
     fig.suptitle(
         f"Grasp density of a cone: {len(d)} particles, bandwidths "
         f"{d.position_bandwidth * 1000:.0f} mm and {math.degrees(d.orientation_bandwidth):.0f}°",
         fontsize=11,
     )
     fig.tight_layout()
+    return fig, fixed, t_slice
+
+
+def run_demo(out: Path, seed: int) -> list[str]:
+    """Build the cone density, sample and evaluate it, write `density.npz` and
+    `density_slices.png` (slices of the orientation-marginal density d_lambda and one slice at a
+    fixed orientation, as in Figure 3) into `out`; return the lines to print."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DensityError(f"cannot create demo folder {out}: {exc.strerror}") from exc
+    rng = np.random.default_rng(seed)
+    d = cone_density(rng)
+
+    n_samples = 100_000
+    t0 = time.perf_counter()
+    sp, sq = d.sample(n_samples, rng)
+    t_sample = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    log_at_samples = d.log_evaluate(sp, sq)
+    t_eval = time.perf_counter() - t0
+    at_particles = d.evaluate(d.positions, d.quaternions)
+    fig, fixed, t_slice = _figure(d, sp, log_at_samples)
 
     npz = d.save(out / "density.npz")
     png = out / "density_slices.png"

@@ -281,31 +281,8 @@ class StateMachine:
             raise fail(f"initial state {initial!r} is {where}")
         known = set(states) | set(specs)
 
-        transitions: dict[str, dict[str, str]] = {}
-        restarts: dict[tuple[str, str], str] = {}
-        for name, state in states.items():
-            if not state.on:
-                raise fail(f"state {name!r} has no transitions and is not terminal")
-            transitions[name] = {}
-            for event, target in state.on.items():
-                if isinstance(target, TransitionSpec):
-                    if target.restart is not None:
-                        restarts[(name, event)] = target.restart
-                    target = target.to
-                if target not in known:
-                    raise fail(f"state {name!r}, event {event!r}: unknown state {target!r}")
-                transitions[name][event] = target
-
-        terminals: dict[str, Terminal] = {}
-        for name, spec in specs.items():
-            spec = TerminalSpec(outcome=spec) if isinstance(spec, str) else spec
-            restart = initial if spec.restart is None else spec.restart
-            if spec.relocate and restart != initial:
-                raise fail(
-                    f"terminal {name!r}: relocate needs restart at the initial state {initial!r}"
-                )
-            reason = name if spec.reason is None else spec.reason
-            terminals[name] = Terminal(name, spec.outcome, reason, restart, spec.relocate)
+        transitions, restarts = _transitions(states, known, fail)
+        terminals = _terminals(specs, initial, fail)
 
         for state, event in restarts:
             target = transitions[state][event]
@@ -444,6 +421,40 @@ class StateMachine:
             f"StateMachine({self.source!r}: {len(self._transitions)} states, "
             f"{len(self._terminals)} terminals, initial={self._initial!r})"
         )
+
+
+def _transitions(states: Mapping[str, StateSpec], known: set[str], fail):
+    """Each state's {event: next state}, and the per-transition restarts {(state, event): s}."""
+    transitions: dict[str, dict[str, str]] = {}
+    restarts: dict[tuple[str, str], str] = {}
+    for name, state in states.items():
+        if not state.on:
+            raise fail(f"state {name!r} has no transitions and is not terminal")
+        transitions[name] = {}
+        for event, target in state.on.items():
+            if isinstance(target, TransitionSpec):
+                if target.restart is not None:
+                    restarts[(name, event)] = target.restart
+                target = target.to
+            if target not in known:
+                raise fail(f"state {name!r}, event {event!r}: unknown state {target!r}")
+            transitions[name][event] = target
+    return transitions, restarts
+
+
+def _terminals(specs: Mapping[str, TerminalSpec | str], initial: str, fail) -> dict:
+    """The terminals, their defaults filled in (reason: the name, restart: `initial`)."""
+    terminals: dict[str, Terminal] = {}
+    for name, spec in specs.items():
+        spec = TerminalSpec(outcome=spec) if isinstance(spec, str) else spec
+        restart = initial if spec.restart is None else spec.restart
+        if spec.relocate and restart != initial:
+            raise fail(
+                f"terminal {name!r}: relocate needs restart at the initial state {initial!r}"
+            )
+        reason = name if spec.reason is None else spec.reason
+        terminals[name] = Terminal(name, spec.outcome, reason, restart, spec.relocate)
+    return terminals
 
 
 def _reachable(start: str, transitions: Mapping[str, Mapping[str, str]]) -> list[str]:
