@@ -37,6 +37,7 @@ from graspexp.errors import ConfigError, GraspexpError
 from graspexp.log import RunLog, TrialLog, scan
 from graspexp.objects import load_object, object_config_path
 from graspexp.records import MODES, Timing, TrialRecord
+from graspexp.run_progress import RunProgress
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose, quat_conj, quat_mul, quat_rotate
 from graspexp.trial import make_runner
@@ -199,70 +200,6 @@ def _renumber(tlog: TrialLog, index: int) -> TrialLog:
     return tlog
 
 
-class _Progress:
-    """A rich progress bar with the running counts and rates (quiet when not on a terminal)."""
-
-    def __init__(self, spec: RunSpec, records: list[TrialRecord], enabled: bool):
-        self.spec = spec
-        self.counts = report.Counts.of(records)
-        self.t0 = time.perf_counter()
-        self.new = 0
-        self.bar = None
-        if enabled:
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
-
-            self.bar = Progress(
-                TextColumn(f"{spec.object} {spec.mode}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("{task.description}"),
-                TimeElapsedColumn(),
-                console=Console(stderr=True),
-                transient=False,
-            )
-            self.bar.start()
-            self.task = self.bar.add_task(self._text(), total=spec.quota, completed=self._done())
-
-    def _done(self) -> int:
-        c = self.counts
-        return c.s if self.spec.successes is not None else c.counted
-
-    def _text(self) -> str:
-        c = self.counts
-
-        def f(x):
-            return "–" if x is None else f"{x:.2f}"
-
-        rate = self.new / max(time.perf_counter() - self.t0, 1e-9)
-        return (
-            f"s {c.s} e_r {c.e_r} e_p {c.e_p} ignored {c.ignored}  "
-            f"r_rp {f(c.r_rp)} r_r {f(c.r_r)}  {rate:.2f} trials/s"
-        )
-
-    def update(self, record: TrialRecord) -> None:
-        o = record.outcome
-        c = self.counts
-        self.counts = report.Counts(
-            c.s + (o == "s"), c.e_r + (o == "e_r"), c.e_p + (o == "e_p"),
-            c.ignored + (o == "ignored"),
-        )  # fmt: skip
-        self.new += 1
-        if self.bar is not None:
-            self.bar.update(self.task, completed=min(self._done(), self.spec.quota),
-                            description=self._text())  # fmt: skip
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
-
-
 def _previous_logging_s(spec: RunSpec) -> float:
     try:
         return float(json.loads(spec.summary_path.read_text())["timing"]["logging_s"])
@@ -307,7 +244,10 @@ def run_with_records(
                     f"--workers {max(r.worker for r in log.trials) + 1} or more"
                 )
             chains[w].add(rec)
-        bar = _Progress(spec, log.trials, sys.stderr.isatty() if progress is None else progress)
+        bar = RunProgress(
+            f"{spec.object} {spec.mode}", spec.quota, spec.successes is not None, log.trials,
+            sys.stderr.isatty() if progress is None else progress,
+        )  # fmt: skip
 
         def emit(tlog: TrialLog, record: TrialRecord) -> None:
             nonlocal logging_s
