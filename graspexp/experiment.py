@@ -51,9 +51,9 @@ class TrialRunner(Protocol):
     """What a worker drives: one simulated robot that runs trials one after another.
 
     `run(trial_log, seed)` runs one trial with `numpy.random.default_rng(seed)`, logs its
-    messages into `trial_log` and returns the trial record's fields (outcome, reason, poses,
-    density_value, ... see graspexp/log.py). The runner keeps the chain's state (the object's
-    pose, where the next trial starts) between calls.
+    messages into `trial_log` and returns its records.TrialRecord (the experiment sets the
+    identity fields: mode, seed, worker, worker_trial, and the wall time). The runner keeps the
+    chain's state (the object's pose, where the next trial starts) between calls.
     """
 
     def run(self, trial_log: TrialLog, seed: int) -> dict: ...

@@ -1,4 +1,4 @@
-"""MCAP run log (graspexp/log.py) to a Rerun recording: `graspexp replay LOG.mcap`.
+"""MCAP run log (graspexp/log/) to a Rerun recording: `graspexp replay LOG.mcap`.
 
 The entities are listed in graspexp/replay_converter.py (the conversion of each channel);
 graspexp/replay_columns.py batches the sends. Timelines: `sim_time` (the log's run clock of
@@ -6,7 +6,7 @@ simulated time, seconds), `wall_time` (when each message was recorded) and `tria
 index).
 
 How: the log is read once, one trial at a time (a trial's messages precede its record on
-/graspexp/trial, see graspexp/log.py), so that messages without a `trial` field get the index of
+/graspexp/trial, see graspexp/log/), so that messages without a `trial` field get the index of
 the record that closes their block. Rows are buffered in log order and sent with `send_columns`
 whenever a buffer holds `chunk_rows` rows, so memory stays bounded on logs of any length.
 """

@@ -1,4 +1,4 @@
-"""graspexp log messages (graspexp/log.py) as Rerun entities, for `graspexp replay`.
+"""graspexp log messages (graspexp/log/) as Rerun entities, for `graspexp replay`.
 
 Rerun's own MCAP importer decodes foxglove's protobuf schemas but shows graspexp's JSON
 channels as raw blobs, so this module converts every channel itself.
