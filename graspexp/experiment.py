@@ -56,7 +56,7 @@ class TrialRunner(Protocol):
     chain's state (the object's pose, where the next trial starts) between calls.
     """
 
-    def run(self, trial_log: TrialLog, seed: int) -> dict: ...
+    def run(self, trial_log: TrialLog, seed: int) -> TrialRecord: ...
 
 
 @dataclass(frozen=True)
