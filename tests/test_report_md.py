@@ -2,6 +2,7 @@
 the F/T collisions; and the report of a folder without runs."""
 
 import pytest
+from test_findings import ft_records
 
 from graspexp import report_md
 from graspexp.errors import GraspexpError
@@ -36,23 +37,6 @@ def test_findings_count_the_supervisors_moves():
     text = "\n".join(report_md._findings_section(runs, {}))
     assert "the supervisor moved the object 2 times (" in text
     assert "no executable grasp 1 (50%)" in text and "out of reach 1 (50%)" in text
-
-
-def ft_records():
-    """F/T collisions with the true contacts logged, and two trials of other kinds."""
-
-    def ft(*contacts):
-        return TrialRecord("e_r", "ft_collision", ft_collision={"true_contacts": list(contacts)})
-
-    return [
-        ft("finger_left_pad/floor", "finger_right_pad/floor"),
-        ft("finger_left_pad/floor"),
-        ft("finger_left_plate/object_hull_3", "finger_right_pad/floor"),
-        ft("gripper_housing/floor", "finger_left_pad/floor"),
-        ft(),
-        TrialRecord("e_r", "void_grasp"),
-        TrialRecord("s", "success"),
-    ]
 
 
 def test_ft_collisions_are_tabled_and_counted_in_the_findings():
