@@ -97,8 +97,9 @@ class GraspTrials:
         self.mode = spec.mode
         self.obj = load_object(spec.object)
         self.scene = build_scene(self.obj, self.platform)
-        # Each trial gives the robot its own generator (`run`); nothing draws from this one.
-        self.robot = Robot(self.scene, self.platform, rng=np.random.default_rng(0))
+        # Each trial hands the robot its own generator (`run`); until the first, the chain's.
+        chain_rng = np.random.default_rng([spec.seed, worker])
+        self.robot = Robot(self.scene, self.platform, rng=chain_rng)
         self.supervisor = Supervisor(self.scene, self.robot)
         pc = self.cfg.planner
         self.planner = Planner(
