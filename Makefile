@@ -52,7 +52,7 @@ test-latest:
 	$(PYTHON) -m venv $(LATEST)
 	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
 	$(LATEST)/bin/python -m pip install --quiet --upgrade -e '.[test]'
-	$(LATEST)/bin/python .ci/drift.py $(LOCK)
+	$(LATEST)/bin/python .ci/drift.py $(LOCK) requirements-tools.in
 	$(LATEST)/bin/python -m pytest -q -m "not slow" -p no:cacheprovider
 
 # Regenerate the golden trial record of tests/test_records_golden.py, for a change that means to

@@ -1,4 +1,5 @@
-"""Which packages of this environment differ from the lock: python .ci/drift.py requirements.lock
+"""Which packages of this environment differ from the lock:
+python .ci/drift.py requirements.lock requirements-tools.in
 
 Run by `make test-latest` in an environment built from pyproject.toml's ranges alone, so it
 lists what upstream released since the lock was made. Information only: the tests that follow
@@ -29,10 +30,24 @@ def locked(path: str) -> dict[str, str]:
     return pins
 
 
-def main(path: str) -> None:
-    pins = locked(path)
+def tools(path: str | None) -> set[str]:
+    """The names of the lock's tools (pip, setuptools, uv...): not graspexp's dependencies,
+    so an environment built from pyproject.toml's ranges need not hold them."""
+    if path is None:
+        return set()
+    names = set()
+    for line in open(path, encoding="utf-8"):
+        line = line.split("#", 1)[0].strip()
+        if line:
+            names.add(canonicalize_name(Requirement(line).name))
+    return names
+
+
+def main(path: str, tools_path: str | None = None) -> None:
+    skip = tools(tools_path) | {"graspexp"}  # the project itself is not in its lock
+    pins = {n: v for n, v in locked(path).items() if n not in skip}
     here = {canonicalize_name(d.metadata["Name"]): d.version for d in metadata.distributions()}
-    here.pop("graspexp", None)  # the project itself is not in its lock
+    here = {n: v for n, v in here.items() if n not in skip}
     rows = [(n, pins.get(n, "-"), v) for n, v in sorted(here.items()) if pins.get(n) != v]
     rows += [(n, v, "-") for n, v in sorted(pins.items()) if n not in here]
     if not rows:
@@ -45,4 +60,4 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "requirements.lock")
+    main(*(sys.argv[1:3] or ["requirements.lock", "requirements-tools.in"]))
