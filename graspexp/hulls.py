@@ -19,8 +19,8 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from graspexp.asset_cache import atomic_savez
-from graspexp.config import CoacdConfig
 from graspexp.errors import MeshError
+from graspexp.object_config import CoacdConfig
 
 __all__ = ["convex_decomposition", "hull_cache_key"]
 

@@ -25,8 +25,8 @@ import numpy as np
 import trimesh
 
 from graspexp.asset_cache import atomic_savez
-from graspexp.config import BasketDimensions, KnifeDimensions, ObjectConfig, PanDimensions
 from graspexp.errors import MeshError
+from graspexp.object_config import BasketDimensions, KnifeDimensions, ObjectConfig, PanDimensions
 
 __all__ = [
     "MAX_EXTENT",

@@ -1,6 +1,6 @@
 """The objects a trial grasps: the paper's pan, knife and basket (Figure 10), or any mesh file.
 
-An object is a YAML file under configs/objects/ (see `graspexp.config.ObjectConfig`): a shape
+An object is a YAML file under configs/objects/ (see `graspexp.object_config.ObjectConfig`): a shape
 generated from its dimensions, or a mesh file (OBJ, STL, PLY, OFF, GLB), with a mass, a
 friction coefficient, a colour and its rotational symmetries. `load_object` turns it into an
 `ObjectModel`: the visual mesh (`graspexp.meshes`) and the convex pieces that MuJoCo collides
@@ -27,10 +27,11 @@ import numpy as np
 import trimesh
 
 from graspexp import se3
-from graspexp.config import ASSETS_DIR, CONFIG_DIR, ObjectConfig, load
+from graspexp.config import ASSETS_DIR, CONFIG_DIR, load
 from graspexp.errors import ConfigError
 from graspexp.hulls import convex_decomposition
 from graspexp.meshes import generated_mesh, read_mesh
+from graspexp.object_config import ObjectConfig
 from graspexp.symmetries import symmetry_error, symmetry_group, symmetry_tolerance
 
 __all__ = [

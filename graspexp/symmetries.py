@@ -13,8 +13,8 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from graspexp import se3
-from graspexp.config import SymmetryConfig
 from graspexp.errors import ConfigError
+from graspexp.object_config import SymmetryConfig
 
 __all__ = ["MAX_SYMMETRIES", "symmetry_error", "symmetry_group", "symmetry_tolerance"]
 

@@ -12,8 +12,8 @@ import trimesh
 from object_helpers import SHIPPED, hull_excess, write_yaml
 
 from graspexp import hulls
-from graspexp.config import CoacdConfig
 from graspexp.hulls import hull_cache_key
+from graspexp.object_config import CoacdConfig
 from graspexp.objects import load_object
 
 

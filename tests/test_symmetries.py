@@ -10,8 +10,9 @@ from object_helpers import SHIPPED, write_yaml
 from scipy.spatial import cKDTree
 
 from graspexp import se3
-from graspexp.config import CONFIG_DIR, SymmetryConfig
+from graspexp.config import CONFIG_DIR
 from graspexp.errors import ConfigError
+from graspexp.object_config import SymmetryConfig
 from graspexp.objects import load_object
 from graspexp.symmetries import symmetry_error, symmetry_group, symmetry_tolerance
 
