@@ -28,3 +28,8 @@ class FSMError(GraspexpError):
 
 class PlanningError(GraspexpError):
     """The planner was misused (not: no path found, which is an outcome)."""
+
+
+class WorkerError(GraspexpError):
+    """A worker process died without a word (killed, out of memory): the run stops, and its log
+    holds every trial that finished, so `--resume` continues it."""

@@ -25,6 +25,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
+from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Protocol
 
@@ -33,7 +34,7 @@ import numpy as np
 from graspexp import report
 from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
-from graspexp.errors import ConfigError, GraspexpError
+from graspexp.errors import ConfigError, GraspexpError, WorkerError
 from graspexp.log import RunLog, TrialLog, scan
 from graspexp.objects import load_object, object_config_path
 from graspexp.records import MODES, Timing, TrialRecord
@@ -177,18 +178,24 @@ def _run_chain(spec: RunSpec, w: int, st: ChainState, emit: Callable[[TrialLog, 
             runner.shutdown()  # frees the renderer's GL context and the scene
 
 
-def _worker_main(spec: RunSpec, w: int, st: ChainState, queue, parent: int) -> None:
+def _worker_main(spec: RunSpec, w: int, st: ChainState, conn, parent: int) -> None:
+    """A worker process: its chain of trials, each sent to the main process as it finishes.
+    `conn.send` writes the whole message into the pipe before it returns, so a worker killed
+    afterwards loses only the trial in flight."""
+
     def emit(tlog: TrialLog, record: TrialRecord) -> None:
         if os.getppid() != parent:  # the main process died (killed): nobody logs our trials
             os._exit(1)
-        queue.put(("trial", w, tlog, record))
+        conn.send(("trial", tlog, record))
 
     try:
         _run_chain(spec, w, st, emit)
-        queue.put(("done", w, None, None))
+        conn.send(("done", None, None))
     except BaseException as exc:  # report to the main process, which stops the run
         kind = "user_error" if isinstance(exc, GraspexpError) else "crash"
-        queue.put((kind, w, None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        conn.send((kind, None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+    finally:
+        conn.close()
 
 
 def _renumber(tlog: TrialLog, index: int) -> TrialLog:
@@ -274,33 +281,51 @@ def run_with_records(
 
 
 def _run_workers(spec: RunSpec, chains: list[ChainState], emit) -> None:
+    """One process per unfinished chain, each with its own pipe; the main process logs the
+    trials as they come. A worker that dies without a word (killed, out of memory) closes its
+    end of the pipe by dying, so the main process reads end-of-file there: WorkerError, with
+    the log holding every trial that came."""
     ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    procs = []
+    live, procs = {}, {}
     for w, st in enumerate(chains):
         if _chain_done(spec, w, st):
             continue
-        p = ctx.Process(target=_worker_main, args=(spec, w, st, queue, os.getpid()), daemon=True)
+        mine, theirs = ctx.Pipe(duplex=False)
+        p = ctx.Process(target=_worker_main, args=(spec, w, st, theirs, os.getpid()), daemon=True)
         p.start()
-        procs.append(p)
-    running = len(procs)
+        theirs.close()  # the worker now holds the only write end
+        live[mine], procs[w] = w, p
     try:
-        while running:
-            kind, w, tlog, payload = queue.get()
-            if kind == "trial":
-                emit(tlog, payload)
-            elif kind == "done":
-                running -= 1
-            elif kind == "user_error":
-                raise GraspexpError(f"worker {w}: {payload.splitlines()[0]}")
-            else:
-                raise RuntimeError(f"worker {w} failed:\n{payload}")
+        while live:
+            for conn in wait(list(live)):
+                if _receive(spec, live[conn], conn, procs[live[conn]], emit):
+                    del live[conn]
     finally:
-        for p in procs:
+        for p in procs.values():
             if p.is_alive():
                 p.terminate()
-        for p in procs:
+        for p in procs.values():
             p.join(timeout=10)
+
+
+def _receive(spec: RunSpec, w: int, conn, proc, emit) -> bool:
+    """Handle one message of worker w; True when it said it is done. WorkerError when it
+    exited without saying so."""
+    try:
+        kind, tlog, payload = conn.recv()
+    except EOFError:
+        proc.join(timeout=10)
+        raise WorkerError(
+            f"{spec.log_path}: worker {w} died (exit code {proc.exitcode}) without finishing "
+            "its trials; the log holds every trial it finished: run again with --resume"
+        ) from None
+    if kind == "user_error":
+        raise GraspexpError(f"worker {w}: {payload.splitlines()[0]}")
+    if kind == "crash":
+        raise RuntimeError(f"worker {w} failed:\n{payload}")
+    if kind == "trial":
+        emit(tlog, payload)
+    return kind == "done"
 
 
 def summarize_run(

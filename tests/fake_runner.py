@@ -15,11 +15,16 @@ REASONS = {"s": "success", "e_r": "void_grasp", "e_p": "planner_collision_floor"
 
 
 class FakeRunner:
-    def __init__(self, worker: int, delay: float):
+    def __init__(self, worker: int, delay: float, die: tuple[int, int] | None = None):
         self.worker = worker
         self.delay = delay
+        self.die = die  # (worker, k): that worker's process exits at once at its k-th trial
+        self.k = 0
 
     def run(self, tlog, seed):
+        if self.die == (self.worker, self.k):
+            os._exit(3)  # as a kill -9 or the out-of-memory killer would: not a word
+        self.k += 1
         rng = np.random.default_rng(seed)
         outcome = OUTCOMES[rng.choice(4, p=[0.3, 0.3, 0.3, 0.1])]
         tlog.state(0.1, "estimate_pose", "ok", "sample_grasp")
@@ -33,4 +38,8 @@ class FakeRunner:
 
 
 def make(spec, worker):
-    return FakeRunner(worker, float(os.environ.get("FAKE_RUNNER_DELAY", "0")))
+    die = os.environ.get("FAKE_RUNNER_DIE")  # "W:K"
+    return FakeRunner(
+        worker, float(os.environ.get("FAKE_RUNNER_DELAY", "0")),
+        tuple(int(x) for x in die.split(":")) if die else None,
+    )  # fmt: skip

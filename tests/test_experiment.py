@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from graspexp import experiment
-from graspexp.errors import ConfigError, GraspexpError
+from graspexp.errors import ConfigError, GraspexpError, WorkerError
 from graspexp.experiment import RunSpec, trial_seed
 from graspexp.log import read_trials
 from graspexp.records import TrialRecord
@@ -76,6 +76,26 @@ def test_the_empirical_grasps_do_not_depend_on_which_worker_finished_first():
     other = experiment.successful_grasps([*chain0, *chain1])
     assert [tuple(g.position) for g in one] == [tuple(g.position) for g in other]
     assert [tuple(g.position[:2]) for g in one] == [(0, 0), (0, 2), (1, 0), (1, 1)]
+
+
+def test_a_worker_that_dies_is_noticed_and_the_run_resumes(tmp_path, monkeypatch):
+    """Worker 1's process exits at its 5th trial without a word: the run stops within
+    seconds with one line saying so, and --resume finishes it, no trial lost or doubled."""
+    monkeypatch.setenv("FAKE_RUNNER_DIE", "1:4")
+    s = spec(tmp_path, workers=2, successes=20)
+    t0 = time.monotonic()
+    with pytest.raises(WorkerError, match=r"worker 1 died \(exit code 3\).*--resume") as info:
+        experiment.run(s, progress=False)
+    assert time.monotonic() - t0 < 60 and "\n" not in str(info.value)
+    before = read_trials(s.log_path)
+    assert sum(r.worker == 1 for r in before) == 4
+    monkeypatch.delenv("FAKE_RUNNER_DIE")
+    summary = experiment.run(s, resume=True, progress=False)
+    after = read_trials(s.log_path)
+    assert after[: len(before)] == before and summary["s"] == 20
+    keys = [(r.worker, r.worker_trial) for r in after]
+    assert len(keys) == len(set(keys))
+    assert all(r.seed == trial_seed(7, r.worker, r.worker_trial) for r in after)
 
 
 def test_existing_log_needs_resume_and_bad_quotas_are_refused(tmp_path):
