@@ -1,6 +1,8 @@
 """The planner on a small arm of its own: what it calls a collision, and that its paths are free.
 
 The links are boxes: MuJoCo's capsule-box test misses a capsule that crosses a box entirely.
+The self-collision tests at the end use the real scene (assets/robot/robot.xml), whose robot
+geoms never collide with each other in the simulation.
 """
 
 import time
@@ -11,6 +13,7 @@ import pytest
 
 from graspexp.errors import PlanningError
 from graspexp.planner import Planner
+from graspexp.scene import build_scene
 from graspexp.se3 import Pose
 
 ARM = """
@@ -198,3 +201,115 @@ def test_a_search_gives_up_after_its_check_budget(model):
     res = p.plan(start, goal, seed=5)
     assert res.status == "no_path" and res.where == "path"
     assert res.checks < 60  # the goal, the direct segment (~30) and the search's first states
+
+
+# -- self-collision on the real robot ----------------------------------------------------------
+
+# The elbow near its +142.5 deg stop (joint3 = 2.48 rad) and the wrist bent: the forearm folds
+# back over the upper arm and the fingers dig ~11 mm into link1's column, 0.25 m above the floor.
+ELBOW_FOLDED = np.array([0.0, 0.0, 2.48, 0.0, 1.5, 0.0])
+# The wrist bent to near its +133.5 deg stop: the flange and the gripper's adapter press into
+# link4's fork (the arm upright, far from the floor).
+WRIST_FOLDED = np.array([0.0, 0.0, 0.0, 0.0, 2.3, 0.0])
+# An ordinary configuration with every joint turned (no face aligned with another).
+TURNED = np.array([0.3, 0.2, 1.5, 0.4, 1.0, 0.7])
+
+
+@pytest.fixture(scope="module")
+def scene(pan, platform):
+    return build_scene(pan, platform)
+
+
+def scene_planner(scene, platform, **kwargs) -> Planner:
+    """The planner as a trial builds it, the pan lying in the drop area (out of the arm's way)."""
+    kwargs.setdefault("finger_opening", platform.gripper.max_opening / 2.0)
+    p = Planner(scene.model, floor_drop=0.03, **kwargs)
+    p.set_object_pose(Pose(np.array([0.45, 0.0, 0.05]), np.array([1.0, 0, 0, 0])))
+    return p
+
+
+def _robot_pairs(model, data, robot_geoms) -> set[tuple[str, str]]:
+    """The robot-robot contacts of `data` as sorted (geom, geom) name pairs."""
+    robot = set(int(g) for g in robot_geoms)
+    return {
+        tuple(sorted((model.geom(int(a)).name, model.geom(int(b)).name)))
+        for a, b in data.contact.geom[: data.ncon]
+        if int(a) in robot and int(b) in robot
+    }
+
+
+def test_an_arm_folded_onto_itself_is_a_self_collision(scene, platform):
+    p = scene_planner(scene, platform)
+    assert p.collision(ELBOW_FOLDED) == "self"
+    pairs = _robot_pairs(p.model, p.data, scene.ids.robot_geoms)
+    assert ("finger_right_plate", "link1_column") in pairs  # fingers into the shoulder column
+    assert p.collision(WRIST_FOLDED) == "self"
+    assert ("link4_fork", "link6_flange") in _robot_pairs(p.model, p.data, scene.ids.robot_geoms)
+    home = np.array(platform.arm.home)
+    for goal in (ELBOW_FOLDED, WRIST_FOLDED):
+        res = p.plan(home, goal)
+        assert (res.status, res.where) == ("collision_self", "goal")
+        assert res.path is None
+    # plan_grasp says so too (its statuses are the FSM's outcomes).
+    res = p.plan_grasp(home, np.stack([home, ELBOW_FOLDED]))
+    assert (res.status, res.where) == ("collision_self", "grasp")
+
+
+def test_floor_and_object_come_before_self(scene, platform):
+    """The order of `collision`'s verdicts holds when the arm also folds onto itself."""
+    p = scene_planner(scene, platform)
+    into_floor = WRIST_FOLDED.copy()
+    into_floor[1] = 2.0  # the arm leant 115 deg forward: the folded wrist goes into the floor
+    assert p.collision(into_floor) == "floor"
+    assert _robot_pairs(p.model, p.data, scene.ids.robot_geoms)  # and folds onto itself
+    p.collision(ELBOW_FOLDED)
+    tcp = p.data.site("tcp").xpos.copy()
+    p.set_object_pose(Pose(tcp, np.array([1.0, 0, 0, 0])))  # the pan in the folded hand
+    assert p.collision(ELBOW_FOLDED) == "object"
+    with p.without_object():
+        assert p.collision(ELBOW_FOLDED) == "self"
+
+
+@pytest.mark.parametrize("opening", [0.0, 0.035])
+def test_home_and_park_are_collision_free(scene, platform, opening):
+    p = scene_planner(scene, platform, finger_opening=opening)
+    for q in (platform.arm.home, platform.arm.park):
+        assert p.collision(np.array(q)) is None
+        assert p.data.ncon == 0 or not _robot_pairs(p.model, p.data, scene.ids.robot_geoms)
+    res = p.plan(np.array(platform.arm.park), np.array(platform.arm.home))
+    assert res.ok, res
+
+
+def test_only_the_pads_of_a_closed_gripper_are_exempt(scene, platform):
+    """Closed on nothing, the pads touch: by design, not a self-collision. Without the
+    exemption every configuration of a closed gripper would be one."""
+    closed = scene_planner(scene, platform, finger_opening=0.0)
+    assert closed.collision(TURNED) is None
+    strict = scene_planner(scene, platform, finger_opening=0.0, self_collision_exempt=())
+    assert strict.collision(TURNED) == "self"
+    assert _robot_pairs(strict.model, strict.data, scene.ids.robot_geoms) == {
+        ("finger_left_pad", "finger_right_pad")
+    }
+    # The exemption is the pads' pair only: the fingers still hit the rest of the arm.
+    assert closed.collision(ELBOW_FOLDED) == "self"
+
+
+def test_the_scenes_model_keeps_its_contact_bits(scene, platform):
+    m = scene.model
+    fields = ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")
+    before = {f: getattr(m, f).copy() for f in fields}
+    p = scene_planner(scene, platform)
+    assert p.model is not m
+    for f in fields:
+        np.testing.assert_array_equal(getattr(m, f), before[f], err_msg=f)
+    robot = scene.ids.robot_geoms
+    assert np.all(m.geom_contype[robot] == 2) and np.all(m.geom_conaffinity[robot] == 1)
+    assert np.any(p.model.geom_conaffinity[robot] != m.geom_conaffinity[robot])
+    # The simulation's robot still passes through itself where the planner's does not.
+    d = mujoco.MjData(m)
+    d.qpos[scene.ids.arm_qpos] = ELBOW_FOLDED
+    d.qpos[scene.ids.finger_qpos] = platform.gripper.max_opening / 2.0
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_collision(m, d)
+    assert not _robot_pairs(m, d, robot)
+    assert p.collision(ELBOW_FOLDED) == "self"
