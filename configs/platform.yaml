@@ -35,14 +35,38 @@ gripper:
   pad_friction: 1.2
   open_time: 0.4           # s, full stroke
   close_time: 0.8          # s, full stroke
-  void_gap: 0.002          # m; a closed gap below this means nothing is between the fingers
-  slip_gap: 0.002          # m; closing further than this during the lift means the object slipped
+  # A closed gap below void_gap means nothing is between the fingers: closed on nothing they
+  # meet at their stops and the gap reads 0; 0.5 mm is 25x the PG 70's repeatability (0.02 mm,
+  # Schunk datasheet), and thinner than any part of the shipped objects (the knife's blade,
+  # 2.5 mm, is the thinnest), so a pinched edge is a grasp for the lift's check to judge.
+  void_gap: 0.0005         # m
+  # The lift's closure check (paper §5.1: after the lift "the fingers cannot be brought closer
+  # to each other"): the fingers keep squeezing with the arm still, and the gap is watched in
+  # windows of hold_check_time s: held at the first window in which it closes by less than
+  # closer_gap; slipped at the void gap, or when it still closes after hold_check_max_time s
+  # (an object turning in the fingers comes to rest or falls out). 1 mm is 50x the PG 70's
+  # repeatability (0.02 mm, Schunk datasheet), so no reading noise trips it, and a finger
+  # that the 100 N squeeze moves freely covers it in a few ms.
+  closer_gap: 0.001        # m
+  hold_check_time: 0.2     # s
+  hold_check_max_time: 1.0 # s
 
 ft:
   force_threshold_n: 6.0   # residual |F_measured - F_expected| that means a collision
   torque_threshold_nm: 0.8   # ~ the force threshold at the TCP (0.18 m below the sensor)
-  closing_force_threshold_n: 15.0   # while closing: the first finger to touch pushes the
-  closing_torque_threshold_nm: 2.5  # object until the second arrives (~7 N measured)
+  # While closing, the residual without the squeeze (robot.py, closing_residual_map) against
+  # thresholds set from a measured false-alarm rate on closings whose truth is known:
+  # assets/calibration/closing_peaks.json, the peak closing residual of 735 closings (688 with
+  # nothing but the pads on the object and the fingers lightly in the foam, 47 with another
+  # contact; graspexp/audit.py), from the three objects' initial densities with the closing
+  # rule off (the command is in assets/calibration/README.md; `graspexp audit` prints the
+  # rates). A 100 N squeeze on a sloped surface presses the object into the floor with tens of
+  # newtons, which the sensor reads: 15 N / 2.5 N m, before, gave 22.5% false alarms and
+  # 43% detections. The thresholds of 0.5% false alarms (each the 99.75th percentile of the
+  # clean peaks) detect the same 3 of the 47 as those of 1% (93 N / 6.97 N m), with half the
+  # false alarms: the point of the measured curve where fewer false alarms cost no detection.
+  closing_force_threshold_n: 143.3
+  closing_torque_threshold_nm: 7.42
   check_every: 1           # steps between residual checks (1 = every 2 ms)
   noise_force_n: 0.0       # std of Gaussian noise added to the readings (0 = ideal sensor)
   noise_torque_nm: 0.0

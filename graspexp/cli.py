@@ -205,6 +205,31 @@ def diff_cmd(
         raise typer.Exit(1)
 
 
+@app.command("audit")
+def audit_cmd(
+    logs: list[Path] = typer.Argument(..., metavar="LOG.mcap...", help="Runs' trials.mcap."),
+    peaks_out: Path = typer.Option(
+        None, "--peaks-out", help="Write the closings' peak residuals and truth (JSON)."
+    ),
+) -> None:
+    """The label audit of runs' trials against the supervisor's truth, and the closing
+    collision rule's false alarms and detections on their closings (graspexp/audit.py)."""
+    import json
+
+    from graspexp.audit import audit_lines, peaks_json
+    from graspexp.config import load_platform
+    from graspexp.log import read_trials
+
+    records = [r for log in logs for r in read_trials(log)]
+    if peaks_out is not None:
+        peaks_out.write_text(json.dumps(peaks_json(records)) + "\n")
+    ft = load_platform().ft
+    for line in audit_lines(
+        records, (ft.closing_force_threshold_n, ft.closing_torque_threshold_nm)
+    ):
+        typer.echo(line)
+
+
 def scene_command(
     name: str,
     *,

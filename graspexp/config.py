@@ -150,8 +150,10 @@ class GripperSection(Frozen):
     pad_friction: Positive = 1.2
     open_time: Positive = 0.4
     close_time: Positive = 0.8
-    void_gap: NonNegative = 0.002
-    slip_gap: NonNegative = 0.002
+    void_gap: NonNegative = 0.0005
+    closer_gap: Positive = 0.001
+    hold_check_time: Positive = 0.2
+    hold_check_max_time: Positive = 1.0
 
 
 class FTSection(Frozen):
@@ -159,8 +161,8 @@ class FTSection(Frozen):
 
     force_threshold_n: Positive = 6.0
     torque_threshold_nm: Positive = 0.8
-    closing_force_threshold_n: Positive = 15.0
-    closing_torque_threshold_nm: Positive = 2.5
+    closing_force_threshold_n: Positive = 143.3
+    closing_torque_threshold_nm: Positive = 7.42
     check_every: Annotated[int, Field(ge=1, le=50)] = 1
     noise_force_n: NonNegative = 0.0
     noise_torque_nm: NonNegative = 0.0

@@ -185,6 +185,7 @@ class Terminal:
     reason: str
     restart: str
     relocate: bool
+    doc: str = ""  # what the terminal means (the table's text)
 
 
 @dataclass(frozen=True)
@@ -453,7 +454,7 @@ def _terminals(specs: Mapping[str, TerminalSpec | str], initial: str, fail) -> d
                 f"terminal {name!r}: relocate needs restart at the initial state {initial!r}"
             )
         reason = name if spec.reason is None else spec.reason
-        terminals[name] = Terminal(name, spec.outcome, reason, restart, spec.relocate)
+        terminals[name] = Terminal(name, spec.outcome, reason, restart, spec.relocate, spec.doc)
     return terminals
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from graspexp import experiment, report
+from graspexp.audit import audit_markdown, interventions_markdown, outcomes_markdown
 from graspexp.density import GraspDensity
 from graspexp.figures import figure16, projections_figure
 from graspexp.findings import (
@@ -32,6 +33,7 @@ from graspexp.findings import (
     resting_classes,
     wilson,
 )
+from graspexp.fsm import load_default
 from graspexp.objects import load_object
 from graspexp.records import MODES, TrialRecord
 from graspexp.report import Counts, TableRow
@@ -98,6 +100,9 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
         _rates_against_paper(runs),
         _reasons_section(runs),
         _ft_section(runs),
+        outcomes_markdown(_records(runs), load_default().terminals),
+        audit_markdown(_records(runs), report.ROW_TITLES),
+        interventions_markdown(_records(runs), report.ROW_TITLES),
         _pose_section(runs, models),
         _resting_section(runs, models),
         _findings_section(runs, models),
@@ -105,6 +110,10 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
         _cost_section(runs, manifest),
     )
     return "\n".join(line for lines in sections for line in lines) + "\n"
+
+
+def _records(runs: Runs) -> dict[str, dict[str, list[TrialRecord]]]:
+    return {obj: {row: rd.records for row, rd in by.items()} for obj, by in runs.items()}
 
 
 # --------------------------------------------------------------------------- text helpers
@@ -460,8 +469,7 @@ def _row_findings(obj: str, rd: RunData, models: dict) -> list[str]:
         n = sum(moved.values())
         times = "once" if n == 1 else f"{n} times"
         parts.append(f"the supervisor moved the object {times} "
-                     f"({_reasons_text(dict(moved), 2)}) besides the pose estimation "
-                     "failures")  # fmt: skip
+                     f"({_reasons_text(dict(moved), 2)})")  # fmt: skip
     if c.ignored:
         parts.append(f"{c.ignored} of {len(recs)} trials were ignored "
                      f"({_reasons_text(report.reasons(recs, 'ignored'), 2)})")  # fmt: skip

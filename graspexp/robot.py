@@ -29,7 +29,7 @@ separately (`supervisor.robot_contacts`) for its own checks and the logs.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -41,6 +41,9 @@ from graspexp.scene import Scene
 from graspexp.se3 import Pose, matrix_to_quat, quat_to_matrix
 
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+#: Seconds the arm holds still after the lift before it weighs the payload and checks closure
+#: (the 0.2 s hold that preceded the earlier check, kept).
+LIFT_SETTLE_S = 0.2
 
 
 # --- results ----------------------------------------------------------------------------------
@@ -50,7 +53,7 @@ _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 class Samples:
     """Decimated log of a primitive: t (n,) s, q (n, 6) rad, ft (n, 6) N and N m in the sensor
     frame (force then torque), gap (n,) m, residual (n, 6) measured minus expected wrench
-    (N, N m; sensor frame)."""
+    (N, N m; sensor frame; while closing, without the squeeze: `Robot.closing_residual_map`)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -96,6 +99,8 @@ class PrimitiveResult:
     ended: 'done' | 'collision' | 'no_ik' (every primitive), 'holding' | 'void' (close),
     'held' | 'slipped' (lift). ok: the trial may go on. gap: finger gap at the end (m).
     payload_mass: for lift, the mass (kg) the F/T sensor weighs in the gripper.
+    peak_residual: for close, the largest |force| (N) and |torque| (N m) of the closing
+    residual (the squeeze removed; see `Robot.closing_residual_map`) over the motion.
     """
 
     primitive: str
@@ -107,6 +112,7 @@ class PrimitiveResult:
     samples: Samples = field(default_factory=Samples.empty, repr=False)
     collision: Collision | None = None
     payload_mass: float | None = None
+    peak_residual: tuple[float, float] | None = None
 
     def to_dict(self) -> dict:
         return {
@@ -118,6 +124,7 @@ class PrimitiveResult:
             "gap": self.gap,
             "collision": None if self.collision is None else self.collision.to_dict(),
             "payload_mass": self.payload_mass,
+            "peak_residual": self.peak_residual,
         }
 
 
@@ -175,6 +182,7 @@ class Robot:
         self._load_mass, self._load_com = self._rigid_load()
         self.payload_mass = 0.0
         self.payload_com = np.zeros(3)
+        self._squeeze = self._squeeze_projection()
         self._update_residual_map()
         self._gap_target = float(self.data.ctrl[self._grip_ctrl])
 
@@ -196,6 +204,30 @@ class Robot:
             np.zeros(3) if com_in_sensor is None else np.asarray(com_in_sensor, float)
         )
         self._update_residual_map()
+
+    def _squeeze_projection(self) -> np.ndarray:
+        """The (6, 6) map P of a residual (sensor frame) to the closing residual: P r removes
+        any force along the closing line u (the TCP's y axis) applied at the TCP p, the line of
+        action of the fingers' squeeze, and the torque p x f_u it makes about the sensor:
+        f' = (I - u u^T) f, tau' = tau - p x (u u^T f). (Both fingers squeezing a free object
+        cancel; one finger pushing an object that resists, before the other arrives, reads as
+        such a force, up to the actuator's limit.)"""
+        d, ids = self.data, self.ids
+        rot = d.site_xmat[ids.ft_site].reshape(3, 3)
+        u = rot.T @ d.site_xmat[ids.tcp_site].reshape(3, 3)[:, 1]
+        p = rot.T @ (d.site_xpos[ids.tcp_site] - d.site_xpos[ids.ft_site])
+        uu = np.outer(u, u)
+        skew = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+        out = np.eye(6)
+        out[:3, :3] -= uu
+        out[3:, :3] = -skew @ uu
+        return out
+
+    def closing_residual_map(self) -> np.ndarray:
+        """The (6, 12) map from the sensor readings to the closing residual: the residual
+        with the squeeze removed (see `_squeeze_projection`). The closing collision rule
+        compares it with `ft.closing_*_threshold`."""
+        return self._squeeze @ self._residual_map
 
     def _update_residual_map(self) -> None:
         m_tot = self._load_mass + self.payload_mass
@@ -239,9 +271,13 @@ class Robot:
         name: str,
         steps: int | None = None,
         thresholds: tuple[float, float] | None = None,
-    ) -> tuple[str, Collision | None, Samples, float]:
+        residual_map: np.ndarray | None = None,
+    ) -> tuple[str, Collision | None, Samples, tuple[float, float]]:
         """Follow arm targets (n, 6) and gripper gap targets ((n,) or scalar), one row per
-        control period of `steps` physics steps; stop at an F/T collision when monitoring."""
+        control period of `steps` physics steps; stop at an F/T collision when monitoring
+        (the residual of `residual_map` (6, 12), default the free-motion one, against
+        `thresholds`, default the free-motion ones). Returns how it ended, the collision,
+        the samples, and the peak |force| (N) and |torque| (N m) of the monitored residual."""
         m, d = self.model, self.data
         steps = steps or (self.check_steps if monitor else self.free_steps)
         arm = np.atleast_2d(arm)
@@ -264,7 +300,8 @@ class Robot:
         arm_qpos = (  # a view when the joints' qpos are consecutive (they are for the arm)
             d.qpos[q0 : q0 + 6] if np.array_equal(arm_q, np.arange(q0, q0 + 6)) else None
         )
-        w = self._residual_map
+        w = self._residual_map if residual_map is None else residual_map
+        peak_f2 = peak_t2 = 0.0
         f2, t2 = (
             (self._f2, self._t2) if thresholds is None else (thresholds[0] ** 2, thresholds[1] ** 2)
         )
@@ -286,6 +323,10 @@ class Robot:
                 if noisy:
                     r += self.rng.normal(0.0, 1.0, 6) * self._noise
                 rf, rt = _squared_norms(r)
+                if rf > peak_f2:
+                    peak_f2 = rf
+                if rt > peak_t2:
+                    peak_t2 = rt
                 if rf > f2 or rt > t2:
                     collision = Collision(float(d.time), r[:3].copy(), r[3:].copy(), name)
                     ended = "collision"
@@ -305,7 +346,7 @@ class Robot:
                 break
         self._gap_target = float(gaps[min(i, n - 1)]) if n else self._gap_target
         samples = Samples(t_log[:j], q_log[:j], ft_log[:j], gap_log[:j], res_log[:j])
-        return ended, collision, samples, period
+        return ended, collision, samples, (float(np.sqrt(peak_f2)), float(np.sqrt(peak_t2)))
 
     def commanded_q(self) -> np.ndarray:
         """The arm's current joint targets (6,): where every new trajectory starts, so that the
@@ -388,6 +429,7 @@ class Robot:
         monitor: bool,
         name: str,
         thresholds: tuple[float, float] | None = None,
+        residual_map: np.ndarray | None = None,
     ):
         steps = self.check_steps if monitor else self.free_steps
         period = steps * self.dt
@@ -402,7 +444,10 @@ class Robot:
             ]
         )
         arm = np.repeat(self.data.ctrl[self._arm_ctrl][None], len(gaps), axis=0)
-        return self._execute(arm, gaps, monitor=monitor, name=name, thresholds=thresholds)
+        return self._execute(
+            arm, gaps, monitor=monitor, name=name, thresholds=thresholds,
+            residual_map=residual_map,
+        )  # fmt: skip
 
     # -- primitives of a trial -------------------------------------------------------------
 
@@ -419,6 +464,15 @@ class Robot:
         if sol is None:
             return None
         return self.kin.line(sol.q, grasp_in_world, mo.line_step)
+
+    def lift_line(self, q_grasp: np.ndarray) -> np.ndarray | None:
+        """Joint waypoints (k, 6) of the lift from the grasp configuration q_grasp (6,): the
+        TCP `motion.lift_height` m straight up (`Kinematics.line`); None when it has no IK
+        solution. Moves nothing."""
+        mo = self.platform.motion
+        start = self.kin.fk(np.asarray(q_grasp, float))
+        top = Pose(start.position + np.array([0.0, 0.0, mo.lift_height]), start.quaternion)
+        return self.kin.line(np.asarray(q_grasp, float), top, mo.line_step)
 
     def approach(
         self,
@@ -450,21 +504,27 @@ class Robot:
 
     def close_gripper(self) -> PrimitiveResult:
         """Close the fingers (force-limited) and check closure: 'holding' when the gap stays
-        above `void_gap` (something between the fingers), 'void' otherwise. F/T-monitored with
-        the closing thresholds: the first finger to touch pushes the object until the second
-        arrives (paper §5.1: the object may shift while the gripper closes), which the sensor
-        reads; a collision is a push well beyond that."""
+        above `void_gap` (something between the fingers), 'void' otherwise.
+
+        F/T-monitored as a controller that knows it squeezes would (paper §5.1: the object may
+        shift while the gripper closes): the squeeze, a force along the closing line through
+        the TCP, is expected, so the rule compares the residual without it
+        (`closing_residual_map`) with the closing thresholds; what remains is the gripper
+        pressed against something (the object pushed into the floor, a finger on the floor,
+        the gripper's body on the object)."""
         t0 = float(self.data.time)
         g, ft = self.platform.gripper, self.platform.ft
-        ended, col, samples, _ = self._gripper_move(
+        ended, col, samples, peak = self._gripper_move(
             0.0, g.close_time, 0.15, monitor=True, name="close",
             thresholds=(ft.closing_force_threshold_n, ft.closing_torque_threshold_nm),
+            residual_map=self.closing_residual_map(),
         )  # fmt: skip
         if ended == "collision":
-            return self._result("close", ended, False, t0, samples, col)
-        gap = self.scene.finger_gap()
-        holding = gap > g.void_gap
-        return self._result("close", "holding" if holding else "void", holding, t0, samples)
+            res = self._result("close", ended, False, t0, samples, col)
+        else:
+            holding = self.scene.finger_gap() > g.void_gap
+            res = self._result("close", "holding" if holding else "void", holding, t0, samples)
+        return _with_peak(res, peak)
 
     def open_gripper(self, settle: float = 0.1) -> PrimitiveResult:
         """Open the fingers fully; the payload model is cleared."""
@@ -490,26 +550,45 @@ class Robot:
         return acc / steps
 
     def lift(self, height: float | None = None) -> PrimitiveResult:
-        """Raise the TCP `height` m straight up, then check that the fingers did not close
-        further (paper §5.1): 'held' or 'slipped'. The payload is weighed and added to the F/T
-        model when held."""
+        """Raise the TCP `height` m straight up (ends 'no_ik' when the line has no IK), then
+        the paper's check (§5.1): "the fingers cannot be brought closer to each other".
+
+        The fingers keep squeezing (their target stays closed) with the arm still. After
+        LIFT_SETTLE_S, the payload is weighed; then the gap is watched in windows of
+        `gripper.hold_check_time` s: 'held' at the first window in which it closes by less
+        than `gripper.closer_gap` (and stays above `void_gap`); 'slipped' when it falls to
+        `void_gap`, or still closes after `gripper.hold_check_max_time` s of windows (an object
+        turning in the fingers comes to rest in them or falls out). The gap may change during
+        the lift itself, as an object turns in the fingers; that alone is not a slip. The
+        weighed payload is added to the F/T model when held."""
         t0 = float(self.data.time)
         mo, g = self.platform.motion, self.platform.gripper
         height = mo.lift_height if height is None else height
-        gap_before = self.scene.finger_gap()
         start = self.scene.tcp_pose()
         target = Pose(start.position + np.array([0.0, 0.0, height]), start.quaternion)
         move = self.move_line(target, mo.lift_speed, monitor=False, name="lift")
         if not move.ok:
             return self._result("lift", move.ended, False, t0, move.samples)
-        hold = self.hold(0.2, name="lift")
-        samples = _concat(move.samples, hold.samples)
-        gap = self.scene.finger_gap()
-        held = gap > g.void_gap and gap > gap_before - g.slip_gap
-        mass = self.weigh() if held else 0.0
+        parts = [move.samples, self.hold(LIFT_SETTLE_S, name="lift").samples]
+        mass = self.weigh()
+        windows = max(1, round(g.hold_check_max_time / g.hold_check_time))
+        held = False
+        for _ in range(windows):
+            before = self.scene.finger_gap()
+            parts.append(self.hold(g.hold_check_time, name="lift").samples)
+            gap = self.scene.finger_gap()
+            if gap <= g.void_gap:
+                break
+            if gap > before - g.closer_gap:
+                held = True
+                break
+        samples = parts[0]
+        for more in parts[1:]:
+            samples = _concat(samples, more)
         if held:
             self.set_payload(max(mass, 0.0), self._payload_com_estimate())
-        return self._result("lift", "held" if held else "slipped", held, t0, samples, payload=mass)
+        ended = "held" if held else "slipped"
+        return self._result("lift", ended, held, t0, samples, payload=mass if held else 0.0)
 
     def _payload_com_estimate(self) -> np.ndarray:
         """Payload centre of mass (sensor frame) from the static torque: tau = c x F gives c
@@ -553,6 +632,10 @@ class Robot:
     def park(self) -> PrimitiveResult:
         """Joint move to the park configuration (out of the cameras' view)."""
         return self.move_joints(np.asarray(self.platform.arm.park), name="park")
+
+
+def _with_peak(res: PrimitiveResult, peak: tuple[float, float]) -> PrimitiveResult:
+    return replace(res, peak_residual=peak)
 
 
 def _concat(a: Samples, b: Samples) -> Samples:

@@ -3,10 +3,11 @@ judge.
 
 The supervisor drops the object at random poses (again, until it rests in the drop area, in
 view of both cameras and within the arm's reach), says when the object has come to rest,
-watches each approach for a collision the F/T sensor missed (the object knocked, an arm part
-touching it), and moves the object when the robot has gone too long without an executable
-grasp (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). Its ground truth is the object's true pose and
-velocity and the true contacts of the robot's geoms.
+notifies a collision it sees (the approach visibly pushing the object, `saw_collision`), moves
+the object when the robot has gone too long without an executable grasp (MAX_NO_IK_STREAK,
+MAX_IDLE_STREAK), and records what truly touched, for the label audit (`touch_truth`,
+`grip_truth`; graspexp/audit.py). Its ground truth is the object's true pose and velocity and
+the true contacts of the robot's geoms.
 
 The trial (graspexp/trial.py) runs it beside the robot and logs what it reads; nothing of it
 reaches the robot (graspexp/robot.py, graspexp/kinematics.py), perception (graspexp/vision/),
@@ -29,8 +30,11 @@ from graspexp.robot import Robot
 from graspexp.scene import Scene
 from graspexp.se3 import Pose, quat_angle, random_quaternions
 
-#: A grasp on an object lying still that moves it more than this before the fingers close was a
-#: collision (the supervisor saw the gripper knock the object).
+#: An approach that moves the object lying still more than this before the fingers close was a
+#: collision the supervisor sees (the gripper knocked the object). A person watches the object
+#: beside its pose estimate visualised in 3D (§5.1), whose own errors are 5-10 mm and a few
+#: degrees (§5.3): a shove of 1 cm, or a turn of 8° (the rim of a 20 cm pan moves 1.4 cm), is
+#: the least that stands out from them.
 SUPERVISOR_SHIFT_M = 0.010
 SUPERVISOR_TURN_RAD = np.radians(8.0)
 #: After this many trials in a row without an inverse-kinematics solution the supervisor moves
@@ -239,28 +243,67 @@ class Supervisor:
     # -- judging the trial -------------------------------------------------------------------
 
     def saw_collision(self, object_before: Pose | None) -> dict | None:
-        """A collision as the human supervisor sees it once the gripper is at the grasp: the
-        object was knocked (moved more than SUPERVISOR_SHIFT_M or turned more than
-        SUPERVISOR_TURN_RAD since `object_before`, its true pose before the approach), or an
-        arm or gripper part other than the pads touches it, or a part other than a finger
-        touches the floor (fingertips may dip into the foam, paper §5.1). The event for the
-        record, {'moved': bool, 'contacts': sorted 'robot_geom/other_geom'}, or None."""
+        """A collision as the paper's human supervisor notifies it (§5.1: "During arm
+        movement, grasp and lift, he can notify undetected collisions"): one a person
+        watching sees, the object visibly pushed by the approach: moved more than
+        SUPERVISOR_SHIFT_M or turned more than SUPERVISOR_TURN_RAD since `object_before`, its
+        true pose before the approach. A part resting on the object without moving it is not
+        something a person sees; the record keeps the true contacts anyway, for the label
+        audit. The event for the record, {'moved': True, 'shift_m', 'turn_rad', 'contacts':
+        sorted 'robot_geom/other_geom' (pads on the object left out)}, or None."""
+        if object_before is None:
+            return None
         now = self.scene.object_pose()
-        moved = object_before is not None and (
-            np.linalg.norm(now.position - object_before.position) > SUPERVISOR_SHIFT_M
-            or float(quat_angle(now.quaternion, object_before.quaternion)) > SUPERVISOR_TURN_RAD
-        )
-        touching = [
-            c
-            for c in robot_contacts(self.scene)
-            if c.other_geom != "floor" or "finger" not in c.robot_geom
-        ]
-        if moved or touching:
-            return {
-                "moved": bool(moved),
-                "contacts": sorted({f"{c.robot_geom}/{c.other_geom}" for c in touching}),
-            }
-        return None
+        shift = float(np.linalg.norm(now.position - object_before.position))
+        turn = float(quat_angle(now.quaternion, object_before.quaternion))
+        if shift <= SUPERVISOR_SHIFT_M and turn <= SUPERVISOR_TURN_RAD:
+            return None
+        touching = sorted({f"{c.robot_geom}/{c.other_geom}" for c in robot_contacts(self.scene)})
+        return {"moved": True, "shift_m": shift, "turn_rad": turn, "contacts": touching}
+
+    def touch_truth(self) -> dict:
+        """What truly touches now, for the records and the label audit (graspexp/audit.py):
+        'pads', the finger pads touching the object; 'finger_force_n', the normal force (N)
+        each finger ('finger_left', 'finger_right': all its geoms) presses on the object with;
+        'contacts', the robot's other true contacts ('robot_geom/other_geom', with the floor
+        and the object; the pads on the object left out); 'floor_force_n', the sum of the
+        normal forces (N) the floor exerts on robot parts."""
+        pads = {self.scene.model.geom(int(g)).name for g in self.scene.ids.pad_geoms}
+        touching = robot_contacts(self.scene, include_pads_on_object=True)
+        on_object = [c for c in touching if c.other_geom != "floor"]
+        fingers = {"finger_left": 0.0, "finger_right": 0.0}
+        for c in on_object:
+            for finger in fingers:
+                if c.robot_geom.startswith(finger + "_"):
+                    fingers[finger] += c.normal_force
+        return {
+            "pads": sorted({c.robot_geom for c in on_object if c.robot_geom in pads}),
+            "finger_force_n": {k: float(v) for k, v in fingers.items()},
+            "contacts": sorted(
+                {f"{c.robot_geom}/{c.other_geom}" for c in touching
+                 if c.other_geom == "floor" or c.robot_geom not in pads}
+            ),
+            "floor_force_n": float(
+                sum(c.normal_force for c in touching if c.other_geom == "floor")
+            ),
+        }  # fmt: skip
+
+    def grip_truth(self, object_before: Pose | None) -> dict:
+        """`touch_truth`, and 'rise_m': how far the object's centroid rose since
+        `object_before` (its true pose before the approach; None without one); 'speed_mps'
+        and 'spin_radps': the object's linear and angular speed (with the arm holding still,
+        its motion in the fingers)."""
+        rise = None
+        if object_before is not None:
+            centroid = np.asarray(self.scene.obj.mesh.centroid)
+            now = self.scene.object_pose().apply(centroid)
+            rise = float(now[2] - object_before.apply(centroid)[2])
+        speed = spin = 0.0
+        dof = self.scene.ids.object_dof
+        if dof >= 0:
+            v = self.scene.data.qvel[dof : dof + 6]
+            speed, spin = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
+        return {**self.touch_truth(), "rise_m": rise, "speed_mps": speed, "spin_radps": spin}
 
     def count_trial(self, outcome: str, reason: str, *, relocating: bool) -> str | None:
         """Count a finished trial (its outcome class and reason) in the streaks, and say why

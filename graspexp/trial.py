@@ -10,12 +10,17 @@ same estimate, and after an error that may have moved the object it estimates an
 
 What the robot knows: the images (pose estimate), its joint encoders, the F/T sensor, the
 finger gap. What only the supervisor (graspexp/supervisor.py) knows (ground truth): the
-object's true pose and velocity and the true contacts; it uses them to report collisions the
-robot missed, and to re-place the object when it lands out of reach or out of view, or when no
-grasp could be executed for a long streak of trials (MAX_NO_IK_STREAK, MAX_IDLE_STREAK). It also
-says when the object has come to rest, which decides only how long the robot waits before it
-takes its images. Every read of the truth here goes through `GraspTrials.supervisor`, to hand it
-to the supervisor or to log it; nothing of it reaches the estimate, the density or the planner.
+object's true pose and velocity and the true contacts. It acts as the paper's supervisor does
+(README, "The supervisor"): it notifies a collision it sees (the approach visibly pushing the
+object), moves the object after a pose-estimation failure, when a drop leaves it outside the
+workspace (the drop area, the cameras' view, the arm's reach), when it stays in the gripper,
+and after a long streak of trials with no executable grasp (MAX_NO_IK_STREAK,
+MAX_IDLE_STREAK); every move is in the record's `supervisor_moves_object`. It also says when the
+object has come to rest, which decides only how long the robot waits before it takes its
+images, and records the truth of each grasp (`truth`, `ft_collision.true_contacts`) for the
+label audit (graspexp/audit.py). Every read of the truth here goes through
+`GraspTrials.supervisor`, to hand it to the supervisor or to log it; nothing of it reaches the
+estimate, the density or the planner.
 """
 
 from __future__ import annotations
@@ -46,14 +51,20 @@ from graspexp.vision.pose import PoseEstimate
 #: by more than 1 level; moving the object by 0.1 mm changes about 40 by more than 8.)
 UNCHANGED_LEVELS = 8
 UNCHANGED_PIXELS = 4
-#: The planner's answers (planner.PLAN_STATUSES) as the plan state's events: a path blocked by
-#: the arm itself is a plan that found no path.
+#: The planner's answers (planner.PLAN_STATUSES) as the plan state's events, one for one.
 PLAN_EVENTS = {
     "ok": "ok",
     "collision_floor": "collision_floor",
     "collision_object": "collision_object",
-    "collision_self": "no_path",
+    "collision_self": "collision_self",
     "no_path": "no_path",
+}
+#: Why the supervisor moves the object after a trial that ends at a terminal with
+#: `relocate: true` (configs/fsm.yaml), as the record's `supervisor_moves_object` says it.
+RELOCATE_WHY = {
+    "pose_estimation_failed": "pose estimation failed",
+    "no_reachable_grasp": "no reachable grasp",
+    "success_not_dropped": "not dropped",
 }
 
 
@@ -71,13 +82,15 @@ class TrialContext:
     plan: PlanResult | None = None
     object_before_close: Pose | None = None  # the true pose before the approach
     object_true: Pose | None = None  # the true pose when the trial's stereo pair was taken
-    misplaced: bool = False  # the drop left the object out of the area, view or reach
+    misplaced: tuple[str, ...] = ()  # why the drop left the object unusable (area, view, reach)
     payload_mass: float | None = None
     candidate_rank: int | None = None  # best-achievable: the grasp's rank among the candidates
     settled: bool | None = None  # the dropped object came to rest
     perception: dict | None = None  # how the estimate came (unchanged scene, tracked, failure)
     supervisor: dict | None = None  # what the supervisor saw (a push, parts touching)
     ft_collision: dict | None = None  # the F/T alarm's residual and the true contacts
+    closing: dict | None = None  # the closing residual's peak (the squeeze removed)
+    truth: dict | None = None  # what truly held the object after closing and after the lift
     supervisor_moves_object: str | None = None  # why the supervisor moves it after the trial
     timing: dict = field(
         default_factory=lambda: {"physics_s": 0.0, "perception_s": 0.0, "planning_s": 0.0}
@@ -159,8 +172,16 @@ class GraspTrials:
         )
         estimate_used = self.estimate
         self.start = result.restart
-        self.relocate = result.relocate or ctx.misplaced
-        why = self.supervisor.count_trial(result.outcome, result.reason, relocating=self.relocate)
+        self.relocate = result.relocate or bool(ctx.misplaced)
+        why = None
+        if result.relocate:
+            why = RELOCATE_WHY.get(result.reason, result.reason)
+        elif ctx.misplaced:
+            why = "landed " + " and ".join(r.replace("_", " ") for r in ctx.misplaced)
+        streak = self.supervisor.count_trial(
+            result.outcome, result.reason, relocating=self.relocate
+        )
+        why = why or streak
         if why is not None:
             ctx.supervisor_moves_object = why
             tlog.text(float(d.time) - ctx.t0, f"the supervisor moves the object ({why})", 2)
@@ -188,6 +209,8 @@ class GraspTrials:
             perception=ctx.perception,
             supervisor=ctx.supervisor,
             ft_collision=ctx.ft_collision,
+            closing=ctx.closing,
+            truth=ctx.truth,
             supervisor_moves_object=ctx.supervisor_moves_object,
         )
 
@@ -233,6 +256,7 @@ class GraspTrials:
                     {f"{c.robot_geom}/{c.other_geom}" for c in
                      self.supervisor.contacts(include_pads_on_object=True)}
                 ),
+                "floor_force_n": self.supervisor.touch_truth()["floor_force_n"],
             }  # fmt: skip
         return res
 
@@ -327,11 +351,12 @@ class GraspTrials:
         return positions, quats, np.atleast_1d(values)
 
     def sample_grasp(self, ctx: TrialContext) -> str:
-        """A grasp from the density aligned with the estimate; in best-achievable mode the
-        first of `candidates` samples, in decreasing density order, that the arm can reach:
-        an IK solution for the pre-grasp and the straight approach, and a path to it in the
-        planner's world without the object (robot and floor). The plan state then checks it
-        against the object too (paper §5.2: grasps are submitted to the planner in order)."""
+        """A grasp from the density aligned with the estimate, with the joint waypoints of
+        its approach when the arm can execute it kinematically (IK within the joint limits
+        for the pre-grasp, the straight approach and the lift; otherwise the plan state says
+        `no_ik`). In best-achievable mode: the first of `candidates` samples, in decreasing
+        density order, within the arm's region of reach in that kinematic sense (paper §5.2,
+        Figure 5); the plan state then judges floor and object, as in the other rows."""
         est = self.estimate
         if self.mode != "best_achievable":
             p, q, v = self._grasp_candidates(1, ctx.rng)
@@ -345,7 +370,9 @@ class GraspTrials:
                 g = Pose(p[i], q[i])
                 gw = est @ g
                 approach = self.robot.approach_line(gw, self.scene.arm_q(), ctx.rng)
-                if self.mode == "best_achievable" and not self._reachable(approach, ctx.rng):
+                if approach is not None and self.robot.lift_line(approach[-1]) is None:
+                    approach = None  # the grasp could be reached, but not lifted
+                if self.mode == "best_achievable" and approach is None:
                     continue
                 ctx.grasp_in_object, ctx.grasp_in_world = g, gw
                 ctx.density_value = float(v[i])
@@ -356,13 +383,6 @@ class GraspTrials:
         finally:
             ctx.timing["planning_s"] += time.perf_counter() - t
         return "none"
-
-    def _reachable(self, approach: np.ndarray | None, rng: np.random.Generator) -> bool:
-        if approach is None:
-            return False
-        with self.planner.without_object():
-            seed = int(rng.integers(2**31 - 1))
-            return self.planner.plan_grasp(self.scene.arm_q(), approach, seed=seed).ok
 
     def plan(self, ctx: TrialContext) -> str:
         """IK, then the planner: grasp and approach collision-free in the planner's world
@@ -396,7 +416,12 @@ class GraspTrials:
         return "ok"
 
     def close_fingers(self, ctx: TrialContext) -> str:
+        """Close the fingers (`Robot.close_gripper`); the supervisor records what truly
+        touches the object as they stop, for the label audit."""
         res = self._do(ctx, self.robot.close_gripper)
+        force, torque = res.peak_residual
+        ctx.closing = {"peak_force_n": force, "peak_torque_nm": torque}
+        ctx.truth = {"close": self.supervisor.grip_truth(ctx.object_before_close)}
         if res.ended == "collision":
             return "ft_collision"
         if res.ended == "void":
@@ -404,8 +429,15 @@ class GraspTrials:
         return "ok"
 
     def lift(self, ctx: TrialContext) -> str:
+        """Lift and check closure (`Robot.lift`); `no_ik` when the lift line could not be
+        executed (the plan checked it from the planned grasp; the arm closed elsewhere). The
+        supervisor records what truly holds the object after the check."""
         res = self._do(ctx, self.robot.lift)
         ctx.payload_mass = res.payload_mass
+        lifted = self.supervisor.grip_truth(ctx.object_before_close)
+        ctx.truth = {**(ctx.truth or {}), "lift": lifted}
+        if res.ended == "no_ik":
+            return "no_ik"
         return "ok" if res.ended == "held" else "slipped"
 
     def drop(self, ctx: TrialContext) -> str:
@@ -416,7 +448,7 @@ class GraspTrials:
         settled = self.supervisor.settle()
         ctx.timing["physics_s"] += time.perf_counter() - t
         # Out of the area, view or reach: the supervisor moves it before the next trial.
-        ctx.misplaced = bool(self.supervisor.check_placement(ctx.rng))
+        ctx.misplaced = self.supervisor.check_placement(ctx.rng)
         ctx.settled = bool(settled.settled)
         return "ok" if res.ok else "failed"
 

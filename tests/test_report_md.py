@@ -51,3 +51,26 @@ def test_ft_collisions_are_tabled_and_counted_in_the_findings():
 def test_report_of_an_empty_folder_is_an_error(tmp_path):
     with pytest.raises(GraspexpError, match="no run logs"):
         report_md.write_report(tmp_path)
+
+
+def test_the_report_says_what_each_outcome_means_audits_labels_and_counts_interventions():
+    held = {"pads": ["finger_left_pad", "finger_right_pad"], "contacts": [],
+            "finger_force_n": {"finger_left": 90.0, "finger_right": 90.0},
+            "floor_force_n": 0.0, "rise_m": 0.14, "speed_mps": 0.0, "spin_radps": 0.0}  # fmt: skip
+    dropped = {**held, "rise_m": 0.0}
+    recs = [
+        TrialRecord("s", "success", truth={"lift": held}),
+        TrialRecord("s", "success", truth={"lift": dropped}),  # a success not held
+        TrialRecord("e_r", "slipped", truth={"lift": dropped}),
+        TrialRecord(
+            "ignored", "pose_estimation_failed", supervisor_moves_object="pose estimation failed"
+        ),
+        TrialRecord("e_r", "supervisor_collision"),
+    ]
+    runs = {"pan": {"initial": RunData("pan", "initial", recs, None)}}
+    text = report_md._report_text("out", runs, [], {}, None, [], {})
+    assert "| `success` | s | 2 | The object was lifted, and then the fingers" in text
+    assert "| `slipped` | e_r | 1 |" in text and "| `no_ik` |" not in text
+    assert "| pan | initial densities | `success` | held" in text
+    assert "| 1 of 2 (50.0%) |" in text and "| 0 of 1 (0.0%) |" in text
+    assert "| 5 | moved the object: pose estimation failed 1; notified a visible push 1 |" in text

@@ -283,3 +283,40 @@ def test_a_collision_on_the_last_control_row_is_logged(robot):
     assert ended == "collision"
     assert samples.t[-1] == pytest.approx(col.time)
     assert len(samples) == row // dec + 2
+
+
+def test_the_closing_residual_leaves_out_the_squeeze_and_nothing_else(robot):
+    """A force along the closing line through the TCP (one finger pushing an object that
+    resists) and the torque it makes about the sensor vanish from the closing residual; a
+    force along the approach axis (the fingers pressed into something) stays whole, and so
+    does the torque of a closing-line force applied off the TCP."""
+    d, ids = robot.data, robot.ids
+    rot = d.site_xmat[ids.ft_site].reshape(3, 3)
+    u = rot.T @ d.site_xmat[ids.tcp_site].reshape(3, 3)[:, 1]
+    z = rot.T @ d.site_xmat[ids.tcp_site].reshape(3, 3)[:, 2]
+    p = rot.T @ (d.site_xpos[ids.tcp_site] - d.site_xpos[ids.ft_site])
+    proj = robot._squeeze
+
+    def wrench(force, at):
+        return np.concatenate([force, np.cross(at, force)])
+
+    assert np.allclose(proj @ wrench(30.0 * u, p), 0.0, atol=1e-9)
+    pushed = wrench(10.0 * z, p)
+    assert np.allclose(proj @ pushed, pushed)
+    off = wrench(30.0 * u, p + 0.02 * z)  # applied 2 cm beyond the TCP along the fingers
+    assert np.linalg.norm((proj @ off)[3:]) == pytest.approx(0.6, rel=1e-6)
+    # The map from readings is the projection of the free-motion one.
+    assert np.allclose(robot.closing_residual_map(), proj @ robot._residual_map)
+
+
+def test_closing_on_an_off_centre_handle_is_not_a_collision(robot):
+    """Fingers closing 8 mm off the handle's centre line: the first pad drags the pan across
+    the foam until the second arrives, which a controller that knows it squeezes expects;
+    the closing residual stays under even the free-motion thresholds."""
+    ft = robot.platform.ft
+    handle = Pose(np.array([0.45 + 0.008, -0.05 + 0.15, 0.019]), ACROSS_Y)
+    assert _approach(robot, handle).ended == "done"
+    close = robot.close_gripper()
+    assert close.ended == "holding"
+    force, torque = close.peak_residual
+    assert force < ft.force_threshold_n and torque < ft.torque_threshold_nm

@@ -151,23 +151,28 @@ def test_the_supervisor_sees_a_knocked_object(supervisor):
     near = Pose(now.position + np.array([0.8 * SUPERVISOR_SHIFT_M, 0.0, 0.0]), now.quaternion)
     assert supervisor.saw_collision(near) is None
     far = Pose(now.position + np.array([1.2 * SUPERVISOR_SHIFT_M, 0.0, 0.0]), now.quaternion)
-    assert supervisor.saw_collision(far) == {"moved": True, "contacts": []}
+    seen = supervisor.saw_collision(far)
+    assert seen["moved"] and seen["shift_m"] == pytest.approx(1.2 * SUPERVISOR_SHIFT_M)
+    assert seen["turn_rad"] == pytest.approx(0.0, abs=1e-9) and seen["contacts"] == []
     turn = axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), 1.2 * SUPERVISOR_TURN_RAD)
-    assert supervisor.saw_collision(Pose(now.position, turn)) == {"moved": True, "contacts": []}
+    seen = supervisor.saw_collision(Pose(now.position, turn))
+    assert seen["moved"] and seen["turn_rad"] == pytest.approx(1.2 * SUPERVISOR_TURN_RAD, rel=1e-3)
 
 
-def test_the_supervisor_sees_an_arm_part_touching_the_object(supervisor):
+def test_a_part_resting_on_the_object_is_truth_not_a_notified_collision(supervisor):
     """The pan's disk placed up against the fingertips: the finger plates (not only the pads)
-    touch it, and the supervisor names those contacts."""
+    touch it. Nothing moved, so a person watching sees no collision; the supervisor's truth
+    for the records names those contacts."""
     scene = supervisor.scene
     tcp = scene.tcp_pose().position
     scene.set_object_pose(Pose(tcp + np.array([0.0, 0.0, -0.01]), IDENTITY))
     contacts = robot_contacts(scene)
     assert contacts and all(c.other_geom.startswith("object_") for c in contacts)
     assert all("pad" not in c.robot_geom for c in contacts)
-    seen = supervisor.saw_collision(supervisor.object_pose())
-    assert seen is not None and not seen["moved"]
-    assert seen["contacts"] == sorted({f"{c.robot_geom}/{c.other_geom}" for c in contacts})
+    assert supervisor.saw_collision(supervisor.object_pose()) is None
+    truth = supervisor.grip_truth(supervisor.object_pose())
+    assert truth["contacts"] == sorted({f"{c.robot_geom}/{c.other_geom}" for c in contacts})
+    assert truth["rise_m"] == pytest.approx(0.0) and truth["floor_force_n"] == 0.0
 
 
 # -- the streak rules -------------------------------------------------------------------------

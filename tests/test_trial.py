@@ -18,6 +18,7 @@ from graspexp.experiment import RunSpec
 from graspexp.kinematics import TOP_DOWN
 from graspexp.log import TrialLog
 from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
+from graspexp.supervisor import SUPERVISOR_TURN_RAD
 from graspexp.trial import GraspTrials
 
 ACROSS_HANDLE = quat_mul(TOP_DOWN, axis_angle_to_quat([0, 0, 1], np.pi / 2))
@@ -265,20 +266,34 @@ def test_the_supervisor_moves_an_object_that_offers_no_executable_grasp(
 
 
 def test_a_collision_the_ft_sensor_misses_is_seen_by_the_supervisor(tmp_path, config):
-    """The estimate 3.5 cm off across the handle: the left finger comes down on the handle.
-    With an F/T sensor blind to it (thresholds out of reach) the approach ends, and the
-    supervisor sees a finger plate touching the object: the trial ends supervisor_collision
-    (E_r) after the approach, naming the contact."""
+    """The estimate 3 cm off across the handle and 2 cm low: the left finger comes down on the
+    handle's side and tips the pan. With an F/T sensor blind to it (thresholds out of reach)
+    the approach ends, and the supervisor sees the pan visibly turned: the trial ends
+    supervisor_collision (E_r) after the approach, naming the finger plate that touched it."""
+    blind = with_platform(config, ft={"force_threshold_n": 1e6, "torque_threshold_nm": 1e6})
+    runner = staged(tmp_path, blind, [0.0, 0.15, 0.019])
+    true = runner.estimate
+    runner.estimate = Pose(true.position - np.array([0.03, 0.0, 0.02]), true.quaternion)
+    rec, _ = run_one(runner)
+    assert (rec.outcome, rec.reason) == ("e_r", "supervisor_collision")
+    assert rec.path[-2] == "approach" and rec.ft_collision is None
+    assert rec.supervisor["moved"] and rec.supervisor["turn_rad"] > SUPERVISOR_TURN_RAD
+    contacts = rec.supervisor["contacts"]
+    assert any(c.startswith("finger_left_plate/object_") for c in contacts), contacts
+    assert runner.start == "estimate_pose"
+
+
+def test_a_finger_resting_on_the_handle_is_not_a_notified_collision(tmp_path, config):
+    """The estimate 3.5 cm off across the handle: the left finger comes down on the handle
+    without moving the pan. A person watching sees nothing, so the supervisor notifies
+    nothing; the trial goes on to close, where the F/T sensor judges it."""
     blind = with_platform(config, ft={"force_threshold_n": 1e6, "torque_threshold_nm": 1e6})
     runner = staged(tmp_path, blind, [0.0, 0.15, 0.019])
     true = runner.estimate
     runner.estimate = Pose(true.position - np.array([0.035, 0.0, 0.0]), true.quaternion)
     rec, _ = run_one(runner)
-    assert (rec.outcome, rec.reason) == ("e_r", "supervisor_collision")
-    assert rec.path[-2] == "approach" and rec.ft_collision is None
-    contacts = rec.supervisor["contacts"]
-    assert any(c.startswith("finger_left_plate/object_") for c in contacts), contacts
-    assert runner.start == "estimate_pose"
+    assert "close" in rec.path and rec.reason != "supervisor_collision"
+    assert rec.supervisor is None
 
 
 def test_an_object_dropped_out_of_the_area_is_moved_by_the_supervisor(
@@ -338,3 +353,79 @@ def test_the_supervisor_moves_an_object_out_of_reach_after_a_streak_of_no_ik(
     assert recs[0].supervisor_moves_object is None and recs[1].supervisor_moves_object is None
     assert recs[2].supervisor_moves_object == "out of reach"
     assert runner.relocate and runner.supervisor.no_ik_streak == 0
+
+
+def _weak_grip(runner, newtons: float):
+    """The gripper's force limit set to `newtons` (restored by the caller)."""
+    act = runner.scene.ids.gripper_act
+    saved = runner.scene.model.actuator_forcerange[act].copy()
+    runner.scene.model.actuator_forcerange[act] = [-newtons, newtons]
+    return saved
+
+
+@pytest.mark.parametrize(
+    ("grasp", "shift", "grip_n", "reason"),
+    [
+        ([0.0, 0.15, 0.019], None, None, "success"),
+        ([0.0, 0.30, 0.03], None, None, "void_grasp"),
+        ([0.0, 0.15, 0.019], [0.0, 0.0, 0.03], None, "ft_collision"),
+        ([0.0, 0.218, 0.019], None, 0.25, "slipped"),
+    ],
+)
+def test_staged_labels_agree_with_the_truth_the_record_holds(
+    tmp_path, config, grasp, shift, grip_n, reason
+):
+    """Trials whose truth is known by construction (a firm handle grasp, thin air, fingers
+    driven into the handle by a low estimate, a 0.25 N grip on the handle's tip that lets the
+    pan slip out): each gets its label, its record holds the supervisor's truth, and the
+    label audit finds no disagreement."""
+    from graspexp.audit import LIFTED_RISE_M, PADS, disagrees, held
+
+    runner = staged(tmp_path, config, grasp)
+    if shift is not None:
+        true = runner.estimate
+        runner.estimate = Pose(true.position - np.asarray(shift), true.quaternion)
+    saved = None if grip_n is None else _weak_grip(runner, grip_n)
+    try:
+        rec, _ = run_one(runner)
+    finally:
+        if saved is not None:
+            runner.scene.model.actuator_forcerange[runner.scene.ids.gripper_act] = saved
+    assert rec.reason == reason
+    assert disagrees(rec) is False
+    if reason in ("success", "slipped"):
+        lift = rec.truth["lift"]
+        assert held(lift) is (reason == "success")
+        assert (lift["rise_m"] > LIFTED_RISE_M) is (reason == "success")
+    if reason == "void_grasp":
+        assert rec.truth["close"]["pads"] == [] and rec.closing["peak_force_n"] < 1.0
+    if reason == "success":
+        assert sorted(rec.truth["lift"]["pads"]) == list(PADS)
+        assert rec.closing["peak_force_n"] < config.platform.ft.closing_force_threshold_n
+
+
+def test_the_lift_check_holds_an_object_whose_gap_changes_during_the_lift(tmp_path, config):
+    """The paper's check asks whether the fingers can close further after the lift, not how
+    much the gap changed on the way up: a handle grasp whose gap closes by 2.4 mm at the top
+    of the lift (both pads made 1.2 mm thinner there, as an object turning in the fingers
+    presents a thinner part) is held; the fingers stop on the handle again before the check."""
+    runner = staged(tmp_path, config, [0.0, 0.15, 0.019])
+    m, pads = runner.scene.model, runner.scene.ids.pad_geoms
+    original = runner.robot.move_line
+    thinned = []
+
+    def lift_then_thin(target, speed, *, monitor, name):
+        res = original(target, speed, monitor=monitor, name=name)
+        if name == "lift":
+            m.geom_size[pads, 1] -= 0.0012
+            thinned.append(runner.scene.finger_gap())
+        return res
+
+    runner.robot.move_line = lift_then_thin
+    try:
+        rec, _ = run_one(runner)
+    finally:
+        if thinned:
+            m.geom_size[pads, 1] += 0.0012
+    assert thinned and rec.reason == "success", rec.reason
+    assert rec.truth["lift"]["rise_m"] > 0.1

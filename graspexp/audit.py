@@ -1,0 +1,341 @@
+"""The label audit: how far each outcome label can be trusted, from the ground truth the logs
+hold (the supervisor's, never the robot's).
+
+The robot labels a trial from what it senses (F/T residual, finger gap); the supervisor records
+beside it what truly happened (records.TrialRecord: `truth`, from
+`supervisor.Supervisor.grip_truth`, and `ft_collision.true_contacts`). A label *disagrees* with
+the truth when:
+
+- success (s): the object was not held after the lift's check. Held: lifted LIFTED_RISE_M and
+  touched by both fingers, so that nothing but the fingers holds it up (it may swing about
+  the closing line: a pad's contact is a small patch);
+- slipped (E_r): the object was held after the lift's check;
+- void_grasp (E_r): the object was between the fingers as they stopped closing: both touched
+  it;
+- ft_collision (E_r): nothing but benign contacts touched when the sensor fired: the fingers in
+  the foam pushed no harder than FOAM_FORCE_N in all (the paper's gripper may "push slightly
+  into the floor", §5.1), and, while closing, the pads on the object (the squeeze); or
+  nothing at all (the F/T model's own error). Fingers pushed harder into the foam are a ground
+  collision, and any part on the object during the approach an object collision, both E_r in
+  the paper;
+- supervisor_collision (E_r): the supervisor's rule is itself ground truth (the object
+  visibly pushed), so it cannot disagree; it is listed with its count.
+
+Planner errors (E_p) are the planner's judgement in its own world and ignored trials are not
+counted: neither has a truth to disagree with here.
+
+`closing_calibration` measures the closing collision rule against the truth: on closings whose
+truth is known, the share of clean closings (nothing but benign contacts) whose peak residual
+exceeds a threshold (false alarms), and of colliding ones that do (detections).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspexp.records import TrialRecord
+
+#: The object counts as lifted when its centroid rose at least this much (m) between the
+#: approach and the end of the lift's check: a third of the lift (0.15 m), far more than an
+#: object lying on the foam can rise when pushed or tipped by closing fingers.
+LIFTED_RISE_M = 0.05
+#: The labels the audit checks, in the report's order, with what their truth is.
+AUDITED = {
+    "success": "held (lifted, in both fingers) after the lift",
+    "success_not_dropped": "held (lifted, in both fingers) after the lift",
+    "slipped": "not held after the lift",
+    "void_grasp": "nothing between the fingers",
+    "ft_collision": "a real contact: not only fingers lightly in the foam (or pads squeezing)",
+    "supervisor_collision": "the object visibly pushed (the supervisor's truth)",
+}
+PADS = ("finger_left_pad", "finger_right_pad")
+#: Fingers pushed into the foam with a total normal force above this (N) are a ground
+#: collision, not the slight push the paper allows ("the foam floor also allows the gripper to
+#: push slightly into the floor", §5.1). The platform's foam yields ~2 N under a finger pushed
+#: 10 mm in (configs/platform.yaml, floor; tests/test_robot.py); 3 N is a finger about 1.5 cm
+#: in, beyond "slightly".
+FOAM_FORCE_N = 3.0
+FINGERS = ("finger_left", "finger_right")
+
+
+def _pairs(contacts: Iterable[str]) -> list[tuple[str, str]]:
+    """('robot_geom', 'other_geom') of each 'robot_geom/other_geom'."""
+    return [str(c).partition("/")[::2] for c in contacts]
+
+
+def benign(
+    contacts: Iterable[str], floor_force_n: float | None = None, *, squeezing: bool = True
+) -> bool:
+    """Whether true contacts ('robot_geom/other_geom') are nothing but finger parts in the foam
+    (paper §5.1) pushing on it with at most FOAM_FORCE_N in all (`floor_force_n`, N; None:
+    not recorded, as in older logs, and not judged) and, when `squeezing` (closing), pads on
+    the object."""
+    if floor_force_n is not None and floor_force_n > FOAM_FORCE_N:
+        return False
+    for robot, other in _pairs(contacts):
+        pad_on_object = squeezing and robot in PADS and other != "floor"
+        finger_in_foam = robot.startswith("finger_") and other == "floor"
+        if not (pad_on_object or finger_in_foam):
+            return False
+    return True
+
+
+def between_fingers(truth: Mapping | None) -> bool | None:
+    """Whether a `touch_truth` shows the object touched by both fingers; None when it does not
+    say (older logs)."""
+    if not truth or "finger_force_n" not in truth:
+        return None
+    return all(truth["finger_force_n"].get(f, 0.0) > 0.0 for f in FINGERS)
+
+
+def held(truth: Mapping | None) -> bool | None:
+    """Whether a `grip_truth` shows the object held: lifted LIFTED_RISE_M and touched by both
+    fingers (nothing else holds it up); None when there is no truth."""
+    between = between_fingers(truth)
+    if between is None or truth.get("rise_m") is None:
+        return None
+    return between and truth["rise_m"] >= LIFTED_RISE_M
+
+
+def disagrees(record: TrialRecord) -> bool | None:
+    """Whether the record's label disagrees with its ground truth (see the module's rules);
+    None when the label is not audited or the record holds no truth for it."""
+    truth = record.truth or {}
+    reason = record.reason
+    if reason in ("success", "success_not_dropped", "slipped"):
+        h = held(truth.get("lift"))
+        if h is None:
+            return None
+        return (not h) if reason != "slipped" else h
+    if reason == "void_grasp":
+        return between_fingers(truth.get("close"))
+    if reason == "ft_collision":
+        event = record.ft_collision
+        if not isinstance(event, Mapping) or "true_contacts" not in event:
+            return None
+        closing = event.get("during") == "close"
+        return benign(event["true_contacts"], event.get("floor_force_n"), squeezing=closing)
+    if reason == "supervisor_collision":
+        return False
+    return None
+
+
+@dataclass(frozen=True)
+class AuditRow:
+    """One label in one set of trials: n audited records, how many disagree with the truth,
+    and n_without_truth records of that label whose log holds no truth (older logs)."""
+
+    reason: str
+    n: int
+    disagree: int
+    n_without_truth: int
+
+    @property
+    def share(self) -> float | None:
+        return self.disagree / self.n if self.n else None
+
+
+def audit(records: Sequence[TrialRecord]) -> list[AuditRow]:
+    """The audit of each AUDITED label that occurs in `records`, in AUDITED's order."""
+    out = []
+    for reason in AUDITED:
+        mine = [r for r in records if r.reason == reason]
+        if not mine:
+            continue
+        verdicts = [disagrees(r) for r in mine]
+        known = [v for v in verdicts if v is not None]
+        out.append(AuditRow(reason, len(known), sum(known), len(verdicts) - len(known)))
+    return out
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The closing rule at one threshold pair (N, N m): clean and colliding closings whose
+    truth is known, and how many of each exceed the thresholds."""
+
+    force_n: float
+    torque_nm: float
+    clean: int
+    false_alarms: int
+    colliding: int
+    detections: int
+
+
+def closing_peaks(records: Sequence[TrialRecord]) -> tuple[np.ndarray, np.ndarray]:
+    """(peaks (n, 2): peak closing force N and torque N m, clean (n,) bool) of the records
+    whose fingers closed with their truth recorded: clean when nothing but benign contacts
+    touched as the closing stopped (at its end, or at an F/T alarm)."""
+    peaks, clean = [], []
+    for r in records:
+        if not r.closing or not r.truth or "close" not in r.truth:
+            continue
+        close = r.truth["close"]
+        peaks.append((r.closing["peak_force_n"], r.closing["peak_torque_nm"]))
+        clean.append(benign(close.get("contacts") or (), close.get("floor_force_n")))
+    return np.array(peaks, float).reshape(-1, 2), np.array(clean, bool)
+
+
+def closing_calibration(
+    records: Sequence[TrialRecord], thresholds: Iterable[tuple[float, float]]
+) -> list[Calibration]:
+    """The closing rule's false alarms and detections at each (force N, torque N m) pair, on
+    the closings of `records` (`closing_peaks`). Meant for a run whose closing thresholds were
+    out of the way (say 1e9), so that every closing ran to its end."""
+    peaks, clean = closing_peaks(records)
+    out = []
+    for f, t in thresholds:
+        over = (peaks[:, 0] > f) | (peaks[:, 1] > t)
+        out.append(Calibration(float(f), float(t), int(clean.sum()), int((over & clean).sum()),
+                               int((~clean).sum()), int((over & ~clean).sum())))  # fmt: skip
+    return out
+
+
+def threshold_for(records: Sequence[TrialRecord], false_alarm_rate: float) -> tuple[float, float]:
+    """The (force N, torque N m) thresholds at which a share `false_alarm_rate` of the clean
+    closings of `records` would raise an alarm (`thresholds_of_peaks`)."""
+    return thresholds_of_peaks(*closing_peaks(records), false_alarm_rate)
+
+
+def thresholds_of_peaks(
+    peaks: np.ndarray, clean: np.ndarray, false_alarm_rate: float
+) -> tuple[float, float]:
+    """The thresholds of `false_alarm_rate` on closing peaks (n, 2) (force N, torque N m), split
+    evenly between force and torque: each the (1 - rate/2) quantile of the clean ones."""
+    clean = np.asarray(clean, bool)
+    if not clean.any():
+        raise ValueError("no clean closing with its truth in these records")
+    q = 1.0 - false_alarm_rate / 2.0
+    peaks = np.asarray(peaks, float)
+    return float(np.quantile(peaks[clean, 0], q)), float(np.quantile(peaks[clean, 1], q))
+
+
+def peaks_json(records: Sequence[TrialRecord]) -> dict:
+    """The closing peaks of `records` as JSON: {peak_force_n, peak_torque_nm, clean} lists."""
+    peaks, clean = closing_peaks(records)
+    return {"peak_force_n": peaks[:, 0].tolist(), "peak_torque_nm": peaks[:, 1].tolist(),
+            "clean": clean.tolist()}  # fmt: skip
+
+
+def audit_lines(
+    records: Sequence[TrialRecord], thresholds: tuple[float, float] | None
+) -> list[str]:
+    """The audit of `records` as text lines, and the closing rule at `thresholds` (force N,
+    torque N m) with the thresholds of 0.5%, 1%, 2% and 5% false alarms on these closings."""
+    lines = [f"{len(records)} trials; labels against the truth (the supervisor's):"]
+    for row in audit(records):
+        share = "–" if row.share is None else f"{100 * row.share:.1f}%"
+        extra = f", {row.n_without_truth} without truth" if row.n_without_truth else ""
+        lines.append(f"  {row.reason:22s} {row.disagree:5d} of {row.n:5d} disagree ({share}; "
+                     f"truth: {AUDITED[row.reason]}){extra}")  # fmt: skip
+    peaks, clean = closing_peaks(records)
+    if not len(peaks):
+        return lines
+    lines.append(f"closings with their truth: {int(clean.sum())} clean, "
+                 f"{int((~clean).sum())} with another contact")  # fmt: skip
+    pairs = [] if thresholds is None else [tuple(thresholds)]
+    if clean.any():
+        pairs += [threshold_for(records, a) for a in (0.005, 0.01, 0.02, 0.05)]
+    for c in closing_calibration(records, pairs):
+        fa = c.false_alarms / c.clean if c.clean else float("nan")
+        det = c.detections / c.colliding if c.colliding else float("nan")
+        lines.append(f"  at {c.force_n:6.2f} N / {c.torque_nm:5.3f} N m: false alarms "
+                     f"{c.false_alarms} of {c.clean} ({100 * fa:.1f}%), detections "
+                     f"{c.detections} of {c.colliding} ({100 * det:.1f}%)")  # fmt: skip
+    return lines
+
+
+# --------------------------------------------------------------------------- the report's sections
+
+
+def _share(k: int, n: int) -> str:
+    return f"{k} of {n} ({100 * k / n:.1f}%)" if n else "–"
+
+
+def audit_markdown(
+    runs: Mapping[str, Mapping[str, Sequence[TrialRecord]]], titles: Mapping[str, str]
+) -> list[str]:
+    """The report's label audit: per object and row (`runs`: object -> row -> records;
+    `titles`: row -> its title), each audited label's disagreements with the truth."""
+    body = []
+    for obj, by in runs.items():
+        for row, records in by.items():
+            for a in audit(records):
+                missing = f" ({a.n_without_truth} without truth)" if a.n_without_truth else ""
+                body.append(f"| {obj} | {titles[row]} | `{a.reason}` | {AUDITED[a.reason]} | "
+                            f"{_share(a.disagree, a.n)}{missing} |")  # fmt: skip
+    if not body:
+        return []
+    return [
+        "Label audit: each label against the supervisor's ground truth (graspexp/audit.py; "
+        f"held = lifted {100 * LIFTED_RISE_M:.0f} cm and in both fingers). "
+        "Planner errors and ignored trials have no truth to disagree with.",
+        "",
+        "| object | row | label | its truth | disagree |",
+        "|---|---|---|---|---|",
+        *body,
+        "",
+    ]
+
+
+def outcomes_markdown(
+    runs: Mapping[str, Mapping[str, Sequence[TrialRecord]]], terminals: Mapping
+) -> list[str]:
+    """The report's legend: each reason the runs hold, its class and what it means
+    (`terminals`: fsm.Terminal by name, from the FSM table)."""
+    seen: dict[str, int] = {}
+    for by in runs.values():
+        for records in by.values():
+            for r in records:
+                seen[r.reason] = seen.get(r.reason, 0) + 1
+    body = []
+    for t in terminals.values():
+        if t.reason in seen:
+            body.append(f"| `{t.reason}` | {t.outcome} | {seen[t.reason]} | {t.doc} |")
+    if not body:
+        return []
+    return [
+        "What each outcome means (configs/fsm.yaml, whose comments quote the paper's §5.1):",
+        "",
+        "| reason | class | trials | meaning |",
+        "|---|---|---|---|",
+        *body,
+        "",
+    ]
+
+
+def interventions(records: Sequence[TrialRecord]) -> dict[str, int]:
+    """What the supervisor did in `records`: each reason it moved the object, and the
+    collisions it notified ('notified a visible push')."""
+    out: dict[str, int] = {}
+    for r in records:
+        if r.supervisor_moves_object:
+            key = f"moved the object: {r.supervisor_moves_object}"
+            out[key] = out.get(key, 0) + 1
+        if r.reason == "supervisor_collision":
+            out["notified a visible push"] = out.get("notified a visible push", 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def interventions_markdown(
+    runs: Mapping[str, Mapping[str, Sequence[TrialRecord]]], titles: Mapping[str, str]
+) -> list[str]:
+    """The report's count of the supervisor's interventions per object and row."""
+    body = []
+    for obj, by in runs.items():
+        for row, records in by.items():
+            done = interventions(records)
+            text = "; ".join(f"{k} {v}" for k, v in done.items()) or "none"
+            body.append(f"| {obj} | {titles[row]} | {len(records)} | {text} |")
+    if not body:
+        return []
+    return [
+        "The supervisor's interventions (README, 'The supervisor'), per row:",
+        "",
+        "| object | row | trials | interventions |",
+        "|---|---|---|---|",
+        *body,
+        "",
+    ]

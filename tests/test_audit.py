@@ -1,0 +1,138 @@
+"""The label audit's rules (graspexp/audit.py) on records whose truth is written by hand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graspexp.audit import (
+    FINGERS,
+    FOAM_FORCE_N,
+    LIFTED_RISE_M,
+    audit,
+    benign,
+    closing_calibration,
+    disagrees,
+    interventions,
+    threshold_for,
+    thresholds_of_peaks,
+)
+from graspexp.records import TrialRecord
+
+CALIBRATION = Path(__file__).parents[1] / "assets" / "calibration" / "closing_peaks.json"
+PADS = ["finger_left_pad", "finger_right_pad"]
+PLATES = ["finger_left_plate/object_hull_0", "finger_right_plate/object_hull_0"]
+OUTCOME = {"success": "s", "slipped": "e_r", "void_grasp": "e_r", "ft_collision": "e_r",
+           "supervisor_collision": "e_r", "planner_no_path": "e_p"}  # fmt: skip
+
+
+def rec(reason, *, close=None, lift=None, contacts=None, floor_n=None, during="close",
+        closing=None, moved=None):  # fmt: skip
+    truth = {k: v for k, v in (("close", close), ("lift", lift)) if v is not None} or None
+    ft = None
+    if contacts is not None:
+        ft = {"true_contacts": contacts, "floor_force_n": floor_n, "during": during}
+    return TrialRecord(outcome=OUTCOME[reason], reason=reason, truth=truth, ft_collision=ft,
+                       closing=closing, supervisor_moves_object=moved)  # fmt: skip
+
+
+def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0):
+    """A grip_truth: `pads` on the object, each finger with a pad on it (or, for a finger
+    part in `contacts`, that part) pressing with `squeeze` N; the object moving at `speed`."""
+    fingers = {f: 0.0 for f in FINGERS}
+    for part in [*pads, *(c.partition("/")[0] for c in contacts)]:
+        for f in FINGERS:
+            if part.startswith(f + "_"):
+                fingers[f] = squeeze
+    return {"pads": list(pads), "finger_force_n": fingers, "contacts": list(contacts),
+            "rise_m": rise, "floor_force_n": 0.0, "speed_mps": speed,
+            "spin_radps": 0.0}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("record", "expected"),
+    [
+        (rec("success", lift=grip(PADS, 0.14)), False),
+        (rec("success", lift=grip(PADS, 0.5 * LIFTED_RISE_M)), True),  # not lifted
+        (rec("success", lift=grip(PADS[:1], 0.14)), True),  # one finger only
+        (rec("success", lift=grip([], 0.12, PLATES)), False),  # held by the plates above the pads
+        (rec("slipped", lift=grip(PADS[1:], 0.09)), False),  # hanging from one finger
+        (rec("slipped", lift=grip(PADS, 0.09)), True),  # held: the slip rule was wrong
+        (rec("slipped", lift=grip([], 0.0)), False),
+        (rec("void_grasp", close=grip(PADS, 0.0)), True),  # the object between the pads
+        (rec("void_grasp", close=grip(PADS[1:], 0.0)), False),
+        (rec("ft_collision", contacts=["finger_left_pad/object_hull_0"]), True),  # the squeeze
+        (rec("ft_collision", contacts=["finger_left_pad/object_hull_0"], during="approach"), False),
+        (rec("ft_collision", contacts=["finger_left_plate/floor", "finger_left_pad/floor"]), True),
+        (rec("ft_collision", contacts=[]), True),  # nothing touched at all
+        (rec("ft_collision", contacts=["finger_left_pad/floor"], floor_n=20.0), False),
+        (rec("ft_collision", contacts=["finger_left_plate/object_hull_3"]), False),
+        (rec("ft_collision", contacts=["gripper_housing/floor", "finger_left_pad/floor"]), False),
+        (rec("supervisor_collision"), False),
+        (rec("success"), None),  # an older log: no truth
+        (rec("planner_no_path"), None),  # not audited
+    ],
+)
+def test_each_label_is_judged_by_its_truth(record, expected):
+    assert disagrees(record) is expected
+
+
+def test_benign_contacts_are_pads_on_the_object_and_fingers_in_the_foam():
+    assert benign(["finger_right_pad/object_hull_1", "finger_right_jaw/floor"])
+    assert benign(["finger_right_jaw/floor"], FOAM_FORCE_N)
+    assert not benign(["finger_right_jaw/floor"], 1.5 * FOAM_FORCE_N)  # a ground collision
+    assert not benign(["finger_right_jaw/object_hull_1"])
+    assert not benign(["link6_flange/floor"])
+
+
+def test_the_audit_counts_per_label_and_says_what_had_no_truth():
+    rows = audit([rec("success", lift=grip(PADS, 0.14)), rec("success", lift=grip([], 0.0)),
+                  rec("success"), rec("void_grasp", close=grip([], 0.0))])  # fmt: skip
+    assert [(r.reason, r.n, r.disagree, r.n_without_truth) for r in rows] == [
+        ("success", 2, 1, 1),
+        ("void_grasp", 1, 0, 0),
+    ]
+    assert rows[0].share == 0.5
+
+
+def test_the_closing_calibration_counts_false_alarms_and_detections():
+    clean = [rec("success", close=grip(PADS, 0.0), lift=grip(PADS, 0.1),
+                 closing={"peak_force_n": f, "peak_torque_nm": 0.1})
+             for f in (1.0, 2.0, 3.0, 4.0, 20.0)]  # fmt: skip
+    hit = rec("ft_collision", close=grip(PADS[:1], 0.0, ["gripper_housing/object_hull_0"]),
+              contacts=["gripper_housing/object_hull_0"],
+              closing={"peak_force_n": 30.0, "peak_torque_nm": 0.2})  # fmt: skip
+    (c,) = closing_calibration([*clean, hit], [(10.0, 1.0)])
+    assert (c.clean, c.false_alarms, c.colliding, c.detections) == (5, 1, 1, 1)
+    # 40% false alarms split between force and torque: the 80th percentile of each, here
+    # between the 4th and 5th of the clean peaks (1, 2, 3, 4, 20 N).
+    force, torque = threshold_for(clean, 0.4)
+    assert force == pytest.approx(4.0 + 0.2 * 16.0) and torque == pytest.approx(0.1)
+
+
+def test_interventions_are_counted_by_reason():
+    got = interventions([rec("success", moved="landed outside"), rec("supervisor_collision"),
+                         rec("success", moved="landed outside"), rec("success")])  # fmt: skip
+    assert got == {"moved the object: landed outside": 2, "notified a visible push": 1}
+
+
+def test_the_closing_thresholds_are_the_measured_half_percent_false_alarm_ones(platform):
+    """configs/platform.yaml's closing thresholds come from the committed measurement
+    (assets/calibration/closing_peaks.json, README there): 0.5% false alarms on its clean
+    closings, to the rounding written in the config, and they detect as many closings with
+    another contact as the thresholds of 1% do (the reason for that point)."""
+    data = json.loads(CALIBRATION.read_text())
+    peaks = np.column_stack([data["peak_force_n"], data["peak_torque_nm"]])
+    clean = np.asarray(data["clean"], bool)
+    assert clean.sum() >= 500  # enough clean closings for a 99.75th percentile
+    force, torque = thresholds_of_peaks(peaks, clean, 0.005)
+    assert platform.ft.closing_force_threshold_n == pytest.approx(force, abs=0.05)
+    assert platform.ft.closing_torque_threshold_nm == pytest.approx(torque, abs=0.005)
+    over = (peaks[:, 0] > force) | (peaks[:, 1] > torque)
+    assert (over & clean).sum() / clean.sum() <= 0.0055
+    f1, t1 = thresholds_of_peaks(peaks, clean, 0.01)
+    over1 = (peaks[:, 0] > f1) | (peaks[:, 1] > t1)
+    assert (over & ~clean).sum() == (over1 & ~clean).sum()
