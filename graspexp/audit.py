@@ -10,8 +10,9 @@ the truth when:
   touched by both fingers, so that nothing but the fingers holds it up (it may swing about
   the closing line: a pad's contact is a small patch);
 - slipped (E_r): the object was held after the lift's check;
-- void_grasp (E_r): the object was between the fingers as they stopped closing: both touched
-  it;
+- void_grasp (E_r): the object's material lay between the pads' faces as the fingers stopped
+  closing (`supervisor.Supervisor.object_between_pads`; a pad grazing an edge beside a closed
+  gap is not);
 - ft_collision (E_r): nothing but benign contacts touched when the sensor fired: the fingers in
   the foam pushed no harder than FOAM_FORCE_N in all (the paper's gripper may "push slightly
   into the floor", §5.1), and, while closing, the pads on the object (the squeeze); or
@@ -111,7 +112,10 @@ def disagrees(record: TrialRecord) -> bool | None:
             return None
         return (not h) if reason != "slipped" else h
     if reason == "void_grasp":
-        return between_fingers(truth.get("close"))
+        close = truth.get("close")
+        if close is None or close.get("between_pads") is None:
+            return None
+        return bool(close["between_pads"])
     if reason == "ft_collision":
         event = record.ft_collision
         if not isinstance(event, Mapping) or "true_contacts" not in event:

@@ -121,6 +121,7 @@ class Supervisor:
         self.platform = robot.platform
         self.no_ik_streak = 0
         self.idle_streak = 0
+        self._hull_planes: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     # -- what the supervisor sees ------------------------------------------------------------
 
@@ -288,8 +289,37 @@ class Supervisor:
             ),
         }  # fmt: skip
 
+    def object_between_pads(self) -> bool:
+        """Whether the object's material lies between the pads' faces: any of 27 points in the
+        box they span (across each face's middle 16 x 14 mm, at a quarter, a half and three
+        quarters of the gap) inside the object (`_inside_object`). Ground truth: the true
+        finger positions and the true pose; never the robot's reading of the gap."""
+        d, ids, obj = self.scene.data, self.scene.ids, self.scene.obj
+        q_left, q_right = (float(v) for v in d.qpos[ids.finger_qpos])
+        if obj is None or q_left + q_right <= 0.0:
+            return False
+        grid = np.array([[x, -q_right + f * (q_left + q_right), z]
+                         for x in (-0.008, 0.0, 0.008) for f in (0.25, 0.5, 0.75)
+                         for z in (-0.007, 0.0, 0.007)])  # fmt: skip
+        world = self.scene.tcp_pose().apply(grid)
+        return bool(self._inside_object(self.scene.object_pose().inverse().apply(world)).any())
+
+    def _inside_object(self, points: np.ndarray) -> np.ndarray:
+        """Which object-frame points (n, 3) lie inside the object's collision shape (the union
+        of its convex hulls, the shape the physics uses): (n,) bool."""
+        if self._hull_planes is None:  # each hull's outward face normals and offsets
+            self._hull_planes = [
+                (h.face_normals, np.einsum("ij,ij->i", h.face_normals, h.triangles[:, 0]))
+                for h in self.scene.obj.hulls
+            ]
+        inside = np.zeros(len(points), bool)
+        for normals, offsets in self._hull_planes:
+            inside |= np.all(points @ normals.T <= offsets, axis=1)
+        return inside
+
     def grip_truth(self, object_before: Pose | None) -> dict:
-        """`touch_truth`, and 'rise_m': how far the object's centroid rose since
+        """`touch_truth`, and 'between_pads' (`object_between_pads`), 'rise_m': how far the
+        object's centroid rose since
         `object_before` (its true pose before the approach; None without one); 'speed_mps'
         and 'spin_radps': the object's linear and angular speed (with the arm holding still,
         its motion in the fingers)."""
@@ -303,7 +333,8 @@ class Supervisor:
         if dof >= 0:
             v = self.scene.data.qvel[dof : dof + 6]
             speed, spin = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
-        return {**self.touch_truth(), "rise_m": rise, "speed_mps": speed, "spin_radps": spin}
+        return {**self.touch_truth(), "between_pads": self.object_between_pads(), "rise_m": rise,
+                "speed_mps": speed, "spin_radps": spin}  # fmt: skip
 
     def count_trial(self, outcome: str, reason: str, *, relocating: bool) -> str | None:
         """Count a finished trial (its outcome class and reason) in the streaks, and say why

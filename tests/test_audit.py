@@ -39,7 +39,7 @@ def rec(reason, *, close=None, lift=None, contacts=None, floor_n=None, during="c
                        closing=closing, supervisor_moves_object=moved)  # fmt: skip
 
 
-def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0):
+def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0, between=None):
     """A grip_truth: `pads` on the object, each finger with a pad on it (or, for a finger
     part in `contacts`, that part) pressing with `squeeze` N; the object moving at `speed`."""
     fingers = {f: 0.0 for f in FINGERS}
@@ -48,8 +48,8 @@ def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0):
             if part.startswith(f + "_"):
                 fingers[f] = squeeze
     return {"pads": list(pads), "finger_force_n": fingers, "contacts": list(contacts),
-            "rise_m": rise, "floor_force_n": 0.0, "speed_mps": speed,
-            "spin_radps": 0.0}  # fmt: skip
+            "rise_m": rise, "floor_force_n": 0.0, "speed_mps": speed, "spin_radps": 0.0,
+            "between_pads": between}  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -62,8 +62,9 @@ def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0):
         (rec("slipped", lift=grip(PADS[1:], 0.09)), False),  # hanging from one finger
         (rec("slipped", lift=grip(PADS, 0.09)), True),  # held: the slip rule was wrong
         (rec("slipped", lift=grip([], 0.0)), False),
-        (rec("void_grasp", close=grip(PADS, 0.0)), True),  # the object between the pads
-        (rec("void_grasp", close=grip(PADS[1:], 0.0)), False),
+        (rec("void_grasp", close=grip(PADS, 0.0, between=True)), True),  # object between
+        (rec("void_grasp", close=grip(PADS, 0.0, between=False)), False),  # pads grazing edges
+        (rec("void_grasp", close=grip(PADS, 0.0)), None),  # an older log: no such truth
         (rec("ft_collision", contacts=["finger_left_pad/object_hull_0"]), True),  # the squeeze
         (rec("ft_collision", contacts=["finger_left_pad/object_hull_0"], during="approach"), False),
         (rec("ft_collision", contacts=["finger_left_plate/floor", "finger_left_pad/floor"]), True),
@@ -89,8 +90,9 @@ def test_benign_contacts_are_pads_on_the_object_and_fingers_in_the_foam():
 
 
 def test_the_audit_counts_per_label_and_says_what_had_no_truth():
+    void = rec("void_grasp", close=grip([], 0.0, between=False))
     rows = audit([rec("success", lift=grip(PADS, 0.14)), rec("success", lift=grip([], 0.0)),
-                  rec("success"), rec("void_grasp", close=grip([], 0.0))])  # fmt: skip
+                  rec("success"), void])  # fmt: skip
     assert [(r.reason, r.n, r.disagree, r.n_without_truth) for r in rows] == [
         ("success", 2, 1, 1),
         ("void_grasp", 1, 0, 0),

@@ -399,6 +399,9 @@ def test_staged_labels_agree_with_the_truth_the_record_holds(
         assert (lift["rise_m"] > LIFTED_RISE_M) is (reason == "success")
     if reason == "void_grasp":
         assert rec.truth["close"]["pads"] == [] and rec.closing["peak_force_n"] < 1.0
+        assert rec.truth["close"]["between_pads"] is False
+    if reason == "success":
+        assert rec.truth["close"]["between_pads"] and rec.truth["lift"]["between_pads"]
     if reason == "success":
         assert sorted(rec.truth["lift"]["pads"]) == list(PADS)
         assert rec.closing["peak_force_n"] < config.platform.ft.closing_force_threshold_n
