@@ -17,13 +17,23 @@ wrench the flange exerts on everything below it; with the accelerometer co-locat
 (sensor `ft_accel`, reading A = R^T (a - g) in the sensor frame) the wrench expected of a rigid
 load of mass m with centre of mass c (sensor frame) is
 
-    F_expected = m A,        tau_expected = c x (m A)
+    F_expected = m A + alpha x (m c) + omega x (omega x (m c)),
+    tau_expected = c x (m A) + I alpha + omega x (I omega)
 
-(rotational terms m (alpha x c + omega x (omega x c)) are neglected: below 0.1 N at the arm's
-speeds). The residual r = (F - F_expected, tau - tau_expected) is one 6x12 matrix product with the
-sensor readings; |r_F| or |r_tau| above the thresholds of configs/platform.yaml during approach or
-closing is a collision. MuJoCo contacts are never used for this; the supervisor lists them
-separately (`supervisor.robot_contacts`) for its own checks and the logs.
+with omega the gyro's reading (sensor `ft_gyro`), alpha the sensor frame's angular
+acceleration and I the load's inertia about the sensor. alpha is the arm's own motion, what the
+paper's "model of the arm dynamics" supplies from the joints (§5.1); it is read from the same
+physics pass as the F/T reading (`mj_objectAcceleration`), with which it then agrees exactly.
+(The gyro's change over a step does not: the implicit integrator's velocity update is not the
+acceleration the sensors are computed from, and reads ~60% of it.) The residual is one 6x21
+matrix product with the sensor readings, alpha and the six products of omega's components.
+The rotational terms matter at the corners of a planned path, where the wrist's angular
+acceleration reaches 50-100 rad/s^2 and alpha x (m c) alone 5-8 N (the F/T alarms of the
+approach with no contact at all in the label audit of a full protocol, graspexp/audit.py,
+were these). |r_F| or |r_tau| above the thresholds
+of configs/platform.yaml during approach or closing is a collision. MuJoCo contacts are never
+used for this; the supervisor lists them separately (`supervisor.robot_contacts`) for its own
+checks and the logs.
 """
 
 from __future__ import annotations
@@ -180,6 +190,7 @@ class Robot:
             raise PlanningError("the arm actuators must be consecutive")
         self._grip_ctrl = int(ids.gripper_act)
         self._load_mass, self._load_com = self._rigid_load()
+        self._load_inertia = self._rigid_inertia()
         self.payload_mass = 0.0
         self.payload_com = np.zeros(3)
         self._squeeze = self._squeeze_projection()
@@ -196,6 +207,25 @@ class Robot:
         rot = d.site_xmat[ids.ft_site].reshape(3, 3)
         com = rot.T @ (d.subtree_com[b] - d.site_xpos[ids.ft_site])
         return float(m.body_subtreemass[b]), com
+
+    def _rigid_inertia(self) -> np.ndarray:
+        """Inertia tensor (3, 3), kg m^2, of everything below the sensor about the sensor's
+        origin, in the sensor frame (fingers where they are now)."""
+        m, d, ids = self.model, self.data, self.ids
+        rot = d.site_xmat[ids.ft_site].reshape(3, 3)
+        origin = d.site_xpos[ids.ft_site]
+        total = np.zeros((3, 3))
+        for b in range(m.nbody):
+            a = b
+            while a > 0 and a != ids.gripper_body:
+                a = int(m.body_parentid[a])
+            if a != ids.gripper_body:
+                continue
+            r_b = rot.T @ d.ximat[b].reshape(3, 3)  # the body's principal inertia frame
+            p = rot.T @ (d.xipos[b] - origin)
+            total += r_b @ np.diag(m.body_inertia[b]) @ r_b.T
+            total += m.body_mass[b] * (float(p @ p) * np.eye(3) - np.outer(p, p))
+        return total
 
     def set_payload(self, mass: float, com_in_sensor: np.ndarray | None = None) -> None:
         """Add a held payload (kg, centre of mass in the sensor frame, m) to the F/T model."""
@@ -232,6 +262,10 @@ class Robot:
     def _update_residual_map(self) -> None:
         m_tot = self._load_mass + self.payload_mass
         mc = self._load_mass * self._load_com + self.payload_mass * self.payload_com
+        c = self.payload_com
+        inertia = self._load_inertia + self.payload_mass * (
+            float(c @ c) * np.eye(3) - np.outer(c, c)
+        )
         skew = np.array([[0.0, -mc[2], mc[1]], [mc[2], 0.0, -mc[0]], [-mc[1], mc[0], 0.0]])
         w = np.zeros((6, 12))
         w[:3, :3] = np.eye(3)
@@ -239,6 +273,19 @@ class Robot:
         w[:3, 6:9] = -m_tot * np.eye(3)
         w[3:, 6:9] = -skew
         self._residual_map = w
+
+        # With the sensor frame's angular acceleration alpha and the products of the gyro's
+        # components appended to the readings: the expected force gains alpha x (m c) =
+        # -[m c]x alpha and omega x (omega x m c), the torque I alpha and omega x (I omega),
+        # both quadratic in omega, so linear in its six products (fitted exactly on six).
+        def centripetal(omega: np.ndarray) -> np.ndarray:
+            return np.concatenate([np.cross(omega, np.cross(omega, mc)),
+                                   np.cross(omega, inertia @ omega)])  # fmt: skip
+
+        omegas = np.random.default_rng(0).normal(size=(12, 3))
+        products = np.array([_omega_products(o) for o in omegas])
+        quad = np.linalg.lstsq(products, np.array([centripetal(o) for o in omegas]), rcond=None)
+        self._rotating_map = np.hstack([w, np.vstack([skew, -inertia]), -quad[0].T])
 
     def wrench(self) -> np.ndarray:
         """F/T reading (6,): force (N) then torque (N m) in the sensor frame (noise included)."""
@@ -254,7 +301,9 @@ class Robot:
         return -(self._residual_map @ s)
 
     def residual(self) -> np.ndarray:
-        """Measured minus expected wrench (6,), sensor frame."""
+        """Measured minus expected wrench (6,), sensor frame, of the linear model (F = m A,
+        tau = c x m A: exact for an arm at rest; a moving arm's check adds the rotational
+        terms, see the module's docstring)."""
         r = self._residual_map @ self.data.sensordata[self._sens]
         if self._noise.any():
             r = r + self.rng.normal(0.0, 1.0, 6) * self._noise
@@ -301,6 +350,12 @@ class Robot:
             d.qpos[q0 : q0 + 6] if np.array_equal(arm_q, np.arange(q0, q0 + 6)) else None
         )
         w = self._residual_map if residual_map is None else residual_map
+        rotating = residual_map is None  # the closing map is used with the arm still
+        w_rot = self._rotating_map
+        readings = np.zeros(21)  # the sensor readings (12), alpha (3), the gyro's products (6)
+        accel6 = np.zeros(6)  # the sensor frame's angular, then linear acceleration
+        site, site_type = self.ids.ft_site, mujoco.mjtObj.mjOBJ_SITE
+        object_acceleration = mujoco.mj_objectAcceleration
         peak_f2 = peak_t2 = 0.0
         f2, t2 = (
             (self._f2, self._t2) if thresholds is None else (thresholds[0] ** 2, thresholds[1] ** 2)
@@ -319,7 +374,15 @@ class Robot:
             ctrl[gi] = gaps[i]
             step(m, d, steps)
             if monitor:
-                r = w @ sens
+                if rotating:
+                    object_acceleration(m, d, site_type, site, accel6, 1)
+                    readings[:12] = sens
+                    readings[12:15] = accel6[:3]
+                    wx, wy, wz = sens[9:12].tolist()
+                    readings[15:] = (wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz)
+                    r = w_rot @ readings
+                else:
+                    r = w @ sens
                 if noisy:
                     r += self.rng.normal(0.0, 1.0, 6) * self._noise
                 rf, rt = _squared_norms(r)
@@ -337,7 +400,7 @@ class Robot:
                 gap_log[j] = sensordata[gap_i]
                 if monitor and not noisy:
                     res_log[j] = r
-                else:
+                else:  # (unmonitored: the linear model only, for the log)
                     np.dot(w, sens, out=res_log[j])
                 j += 1
             if collision is not None:
@@ -632,6 +695,12 @@ class Robot:
     def park(self) -> PrimitiveResult:
         """Joint move to the park configuration (out of the cameras' view)."""
         return self.move_joints(np.asarray(self.platform.arm.park), name="park")
+
+
+def _omega_products(omega: np.ndarray) -> tuple[float, ...]:
+    """The six products of an angular velocity's components (xx, yy, zz, xy, xz, yz)."""
+    wx, wy, wz = (float(v) for v in omega)
+    return (wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz)
 
 
 def _with_peak(res: PrimitiveResult, peak: tuple[float, float]) -> PrimitiveResult:

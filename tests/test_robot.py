@@ -320,3 +320,31 @@ def test_closing_on_an_off_centre_handle_is_not_a_collision(robot):
     assert close.ended == "holding"
     force, torque = close.peak_residual
     assert force < ft.force_threshold_n and torque < ft.torque_threshold_nm
+
+
+def test_the_expected_wrench_includes_the_loads_rotation(robot):
+    """A sharp wrist turn (joint 5 through 0.6 rad in 0.2 s: ~100 rad/s^2 at its start and
+    end, as at the corners of a planned path), monitored with the thresholds out of the way:
+    with the rotational terms the model is exact (residual under 1% of the force threshold);
+    without them (F = m A, tau = c x m A) it reads more than half the threshold (~10 N) of
+    collision-free motion."""
+    d = robot.scene.data
+    state = d.qpos.copy(), d.qvel.copy(), d.ctrl.copy(), d.time
+    q0 = robot.commanded_q()
+    q1 = q0 + np.array([0.0, 0.0, 0.0, 0.0, 0.6, 0.0])
+    traj = path_trajectory(np.stack([q0, q1]), 0.2, robot.dt)
+    peaks = []
+    for rotating in (True, False):
+        d.qpos[:], d.qvel[:], d.ctrl[:], d.time = state
+        mujoco.mj_forward(robot.scene.model, d)
+        if not rotating:  # the model without the rotational terms
+            robot._rotating_map[:, 12:] = 0.0
+        _, col, _, peak = robot._execute(
+            traj, 0.07, monitor=True, name="approach", thresholds=(1e9, 1e9)
+        )
+        assert col is None and robot_contacts(robot.scene, include_pads_on_object=True) == []
+        peaks.append(peak[0])
+    robot._update_residual_map()
+    ft = robot.platform.ft
+    assert peaks[0] < 0.01 * ft.force_threshold_n
+    assert peaks[1] > 0.5 * ft.force_threshold_n, peaks
