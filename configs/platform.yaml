@@ -46,10 +46,12 @@ gripper:
   # closer_gap; slipped at the void gap, or when it still closes after hold_check_max_time s
   # (an object turning in the fingers comes to rest or falls out). 1 mm is 50x the PG 70's
   # repeatability (0.02 mm, Schunk datasheet), so no reading noise trips it, and a finger
-  # that the 100 N squeeze moves freely covers it in a few ms.
+  # that the 100 N squeeze moves freely covers it in a few ms. 2.4 s lets an object turning
+  # in the fingers at the slowest closing the label audit saw (the basket, ~30 mm/s, held
+  # all the way: `graspexp audit`) close the whole 70 mm stroke before the check gives up.
   closer_gap: 0.001        # m
   hold_check_time: 0.2     # s
-  hold_check_max_time: 1.0 # s
+  hold_check_max_time: 2.4 # s
 
 ft:
   force_threshold_n: 6.0   # residual |F_measured - F_expected| that means a collision

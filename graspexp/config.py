@@ -153,7 +153,7 @@ class GripperSection(Frozen):
     void_gap: NonNegative = 0.0005
     closer_gap: Positive = 0.001
     hold_check_time: Positive = 0.2
-    hold_check_max_time: Positive = 1.0
+    hold_check_max_time: Positive = 2.4
 
 
 class FTSection(Frozen):
