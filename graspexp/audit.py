@@ -48,7 +48,7 @@ AUDITED = {
     "success": "held (lifted, in both fingers) after the lift",
     "success_not_dropped": "held (lifted, in both fingers) after the lift",
     "slipped": "not held after the lift",
-    "void_grasp": "nothing between the fingers",
+    "void_grasp": "nothing between the pads' faces",
     "ft_collision": "a real contact: not only fingers lightly in the foam (or pads squeezing)",
     "supervisor_collision": "the object visibly pushed (the supervisor's truth)",
 }
@@ -56,8 +56,8 @@ PADS = ("finger_left_pad", "finger_right_pad")
 #: Fingers pushed into the foam with a total normal force above this (N) are a ground
 #: collision, not the slight push the paper allows ("the foam floor also allows the gripper to
 #: push slightly into the floor", §5.1). The platform's foam yields ~2 N under a finger pushed
-#: 10 mm in (configs/platform.yaml, floor; tests/test_robot.py); 3 N is a finger about 1.5 cm
-#: in, beyond "slightly".
+#: 10 mm in (configs/platform.yaml, floor); 3 N is a finger about 1.5 cm in, beyond
+#: "slightly".
 FOAM_FORCE_N = 3.0
 FINGERS = ("finger_left", "finger_right")
 
