@@ -12,41 +12,26 @@ to `data.ctrl`. Point-to-point and path moves follow a minimum-jerk time law
 s(u) = 10u^3 - 15u^4 + 6u^5 (peak speed MIN_JERK_PEAK = 15/8 x distance / duration; see
 graspexp/kinematics.py).
 
-Collision detection uses the F/T sensor only (paper §5.1). The sensor, at `ft_site`, measures the
-wrench the flange exerts on everything below it; with the accelerometer co-located with it
-(sensor `ft_accel`, reading A = R^T (a - g) in the sensor frame) the wrench expected of a rigid
-load of mass m with centre of mass c (sensor frame) is
-
-    F_expected = m A + alpha x (m c) + omega x (omega x (m c)),
-    tau_expected = c x (m A) + I alpha + omega x (I omega)
-
-with omega the gyro's reading (sensor `ft_gyro`), alpha the sensor frame's angular
-acceleration and I the load's inertia about the sensor. alpha is the arm's own motion, what the
-paper's "model of the arm dynamics" supplies from the joints (§5.1); it is read from the same
-physics pass as the F/T reading (`mj_objectAcceleration`), with which it then agrees exactly.
-(The gyro's change over a step does not: the implicit integrator's velocity update is not the
-acceleration the sensors are computed from, and reads ~60% of it.) The residual is one 6x21
-matrix product with the sensor readings, alpha and the six products of omega's components.
-The rotational terms matter at the corners of a planned path, where the wrist's angular
-acceleration reaches 50-100 rad/s^2 and alpha x (m c) alone 5-8 N (the F/T alarms of the
-approach with no contact at all in the label audit of a full protocol, graspexp/audit.py,
-were these). |r_F| or |r_tau| above the thresholds
-of configs/platform.yaml during approach or closing is a collision. MuJoCo contacts are never
-used for this; the supervisor lists them separately (`supervisor.robot_contacts`) for its own
-checks and the logs.
+Collision detection uses the F/T sensor only (paper §5.1): the residual of its reading against
+the wrench its load should make (graspexp/ft_model.py) above the thresholds of
+configs/platform.yaml during approach or closing is a collision. MuJoCo contacts are never used
+for this; the supervisor lists them separately (`supervisor.robot_contacts`) for its own checks
+and the logs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 
 from graspexp.config import PlatformConfig
 from graspexp.errors import PlanningError
+from graspexp.ft_model import LoadModel
 from graspexp.kinematics import MIN_JERK_PEAK, Kinematics, min_jerk, path_trajectory
+from graspexp.primitive_result import Collision, PrimitiveResult, Samples, concat_samples
 from graspexp.scene import Scene
 from graspexp.se3 import Pose, matrix_to_quat, quat_to_matrix
 
@@ -54,88 +39,6 @@ _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 #: Seconds the arm holds still after the lift before it weighs the payload and checks closure
 #: (the 0.2 s hold that preceded the earlier check, kept).
 LIFT_SETTLE_S = 0.2
-
-
-# --- results ----------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Samples:
-    """Decimated log of a primitive: t (n,) s, q (n, 6) rad, ft (n, 6) N and N m in the sensor
-    frame (force then torque), gap (n,) m, residual (n, 6) measured minus expected wrench
-    (N, N m; sensor frame; while closing, without the squeeze: `Robot.closing_residual_map`)."""
-
-    t: np.ndarray
-    q: np.ndarray
-    ft: np.ndarray
-    gap: np.ndarray
-    residual: np.ndarray
-
-    @classmethod
-    def empty(cls) -> Samples:
-        return cls(np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)))
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def to_dict(self) -> dict:
-        return {k: getattr(self, k).tolist() for k in ("t", "q", "ft", "gap", "residual")}
-
-
-@dataclass(frozen=True)
-class Collision:
-    """An F/T collision: sim time (s), force residual (3,) N and torque residual (3,) N m in the
-    sensor frame, and the primitive during which it was detected."""
-
-    time: float
-    force_residual: np.ndarray
-    torque_residual: np.ndarray
-    during: str
-
-    def to_dict(self) -> dict:
-        return {
-            "time": self.time,
-            "force_residual": self.force_residual.tolist(),
-            "torque_residual": self.torque_residual.tolist(),
-            "during": self.during,
-        }
-
-
-@dataclass(frozen=True)
-class PrimitiveResult:
-    """How a primitive ended.
-
-    primitive: 'move', 'approach', 'close', 'lift', 'drop_move', 'open'.
-    ended: 'done' | 'collision' | 'no_ik' (every primitive), 'holding' | 'void' (close),
-    'held' | 'slipped' (lift). ok: the trial may go on. gap: finger gap at the end (m).
-    payload_mass: for lift, the mass (kg) the F/T sensor weighs in the gripper.
-    peak_residual: for close, the largest |force| (N) and |torque| (N m) of the closing
-    residual (the squeeze removed; see `Robot.closing_residual_map`) over the motion.
-    """
-
-    primitive: str
-    ended: str
-    ok: bool
-    t_start: float
-    t_end: float
-    gap: float
-    samples: Samples = field(default_factory=Samples.empty, repr=False)
-    collision: Collision | None = None
-    payload_mass: float | None = None
-    peak_residual: tuple[float, float] | None = None
-
-    def to_dict(self) -> dict:
-        return {
-            "primitive": self.primitive,
-            "ended": self.ended,
-            "ok": self.ok,
-            "t_start": self.t_start,
-            "t_end": self.t_end,
-            "gap": self.gap,
-            "collision": None if self.collision is None else self.collision.to_dict(),
-            "payload_mass": self.payload_mass,
-            "peak_residual": self.peak_residual,
-        }
 
 
 def _squared_norms(r: np.ndarray) -> tuple[float, float]:
@@ -189,103 +92,14 @@ class Robot:
         if list(ids.arm_act) != list(range(self._arm_ctrl.start, self._arm_ctrl.stop)):
             raise PlanningError("the arm actuators must be consecutive")
         self._grip_ctrl = int(ids.gripper_act)
-        self._load_mass, self._load_com = self._rigid_load()
-        self._load_inertia = self._rigid_inertia()
-        self.payload_mass = 0.0
-        self.payload_com = np.zeros(3)
-        self._squeeze = self._squeeze_projection()
-        self._update_residual_map()
+        self.load = LoadModel(scene)  # the F/T sensor's model of what it carries
         self._gap_target = float(self.data.ctrl[self._grip_ctrl])
 
-    # -- F/T model -------------------------------------------------------------------------
-
-    def _rigid_load(self) -> tuple[float, np.ndarray]:
-        """Mass (kg) and centre of mass (sensor frame, m) of everything below the sensor."""
-        m, d, ids = self.model, self.data, self.ids
-        mujoco.mj_forward(m, d)
-        b = ids.gripper_body
-        rot = d.site_xmat[ids.ft_site].reshape(3, 3)
-        com = rot.T @ (d.subtree_com[b] - d.site_xpos[ids.ft_site])
-        return float(m.body_subtreemass[b]), com
-
-    def _rigid_inertia(self) -> np.ndarray:
-        """Inertia tensor (3, 3), kg m^2, of everything below the sensor about the sensor's
-        origin, in the sensor frame (fingers where they are now)."""
-        m, d, ids = self.model, self.data, self.ids
-        rot = d.site_xmat[ids.ft_site].reshape(3, 3)
-        origin = d.site_xpos[ids.ft_site]
-        total = np.zeros((3, 3))
-        for b in range(m.nbody):
-            a = b
-            while a > 0 and a != ids.gripper_body:
-                a = int(m.body_parentid[a])
-            if a != ids.gripper_body:
-                continue
-            r_b = rot.T @ d.ximat[b].reshape(3, 3)  # the body's principal inertia frame
-            p = rot.T @ (d.xipos[b] - origin)
-            total += r_b @ np.diag(m.body_inertia[b]) @ r_b.T
-            total += m.body_mass[b] * (float(p @ p) * np.eye(3) - np.outer(p, p))
-        return total
+    # -- F/T sensing -----------------------------------------------------------------------
 
     def set_payload(self, mass: float, com_in_sensor: np.ndarray | None = None) -> None:
         """Add a held payload (kg, centre of mass in the sensor frame, m) to the F/T model."""
-        self.payload_mass = float(mass)
-        self.payload_com = (
-            np.zeros(3) if com_in_sensor is None else np.asarray(com_in_sensor, float)
-        )
-        self._update_residual_map()
-
-    def _squeeze_projection(self) -> np.ndarray:
-        """The (6, 6) map P of a residual (sensor frame) to the closing residual: P r removes
-        any force along the closing line u (the TCP's y axis) applied at the TCP p, the line of
-        action of the fingers' squeeze, and the torque p x f_u it makes about the sensor:
-        f' = (I - u u^T) f, tau' = tau - p x (u u^T f). (Both fingers squeezing a free object
-        cancel; one finger pushing an object that resists, before the other arrives, reads as
-        such a force, up to the actuator's limit.)"""
-        d, ids = self.data, self.ids
-        rot = d.site_xmat[ids.ft_site].reshape(3, 3)
-        u = rot.T @ d.site_xmat[ids.tcp_site].reshape(3, 3)[:, 1]
-        p = rot.T @ (d.site_xpos[ids.tcp_site] - d.site_xpos[ids.ft_site])
-        uu = np.outer(u, u)
-        skew = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
-        out = np.eye(6)
-        out[:3, :3] -= uu
-        out[3:, :3] = -skew @ uu
-        return out
-
-    def closing_residual_map(self) -> np.ndarray:
-        """The (6, 12) map from the sensor readings to the closing residual: the residual
-        with the squeeze removed (see `_squeeze_projection`). The closing collision rule
-        compares it with `ft.closing_*_threshold`."""
-        return self._squeeze @ self._residual_map
-
-    def _update_residual_map(self) -> None:
-        m_tot = self._load_mass + self.payload_mass
-        mc = self._load_mass * self._load_com + self.payload_mass * self.payload_com
-        c = self.payload_com
-        inertia = self._load_inertia + self.payload_mass * (
-            float(c @ c) * np.eye(3) - np.outer(c, c)
-        )
-        skew = np.array([[0.0, -mc[2], mc[1]], [mc[2], 0.0, -mc[0]], [-mc[1], mc[0], 0.0]])
-        w = np.zeros((6, 12))
-        w[:3, :3] = np.eye(3)
-        w[3:, 3:6] = np.eye(3)
-        w[:3, 6:9] = -m_tot * np.eye(3)
-        w[3:, 6:9] = -skew
-        self._residual_map = w
-
-        # With the sensor frame's angular acceleration alpha and the products of the gyro's
-        # components appended to the readings: the expected force gains alpha x (m c) =
-        # -[m c]x alpha and omega x (omega x m c), the torque I alpha and omega x (I omega),
-        # both quadratic in omega, so linear in its six products (fitted exactly on six).
-        def centripetal(omega: np.ndarray) -> np.ndarray:
-            return np.concatenate([np.cross(omega, np.cross(omega, mc)),
-                                   np.cross(omega, inertia @ omega)])  # fmt: skip
-
-        omegas = np.random.default_rng(0).normal(size=(12, 3))
-        products = np.array([_omega_products(o) for o in omegas])
-        quad = np.linalg.lstsq(products, np.array([centripetal(o) for o in omegas]), rcond=None)
-        self._rotating_map = np.hstack([w, np.vstack([skew, -inertia]), -quad[0].T])
+        self.load.set_payload(mass, com_in_sensor)
 
     def wrench(self) -> np.ndarray:
         """F/T reading (6,): force (N) then torque (N m) in the sensor frame (noise included)."""
@@ -298,13 +112,13 @@ class Robot:
         """Wrench (6,) expected from gravity and motion of the gripper (+ payload)."""
         s = self.data.sensordata[self._sens].copy()
         s[:6] = 0.0
-        return -(self._residual_map @ s)
+        return -(self.load.residual_map @ s)
 
     def residual(self) -> np.ndarray:
         """Measured minus expected wrench (6,), sensor frame, of the linear model (F = m A,
         tau = c x m A: exact for an arm at rest; a moving arm's check adds the rotational
         terms, see the module's docstring)."""
-        r = self._residual_map @ self.data.sensordata[self._sens]
+        r = self.load.residual_map @ self.data.sensordata[self._sens]
         if self._noise.any():
             r = r + self.rng.normal(0.0, 1.0, 6) * self._noise
         return r
@@ -349,9 +163,9 @@ class Robot:
         arm_qpos = (  # a view when the joints' qpos are consecutive (they are for the arm)
             d.qpos[q0 : q0 + 6] if np.array_equal(arm_q, np.arange(q0, q0 + 6)) else None
         )
-        w = self._residual_map if residual_map is None else residual_map
+        w = self.load.residual_map if residual_map is None else residual_map
         rotating = residual_map is None  # the closing map is used with the arm still
-        w_rot = self._rotating_map
+        w_rot = self.load.rotating_map
         readings = np.zeros(21)  # the sensor readings (12), alpha (3), the gyro's products (6)
         accel6 = np.zeros(6)  # the sensor frame's angular, then linear acceleration
         site, site_type = self.ids.ft_site, mujoco.mjtObj.mjOBJ_SITE
@@ -562,7 +376,7 @@ class Robot:
         second = self.follow_path(line[1:], monitor=True, name="approach", duration=duration)
         if after_part is not None:
             after_part(second)
-        samples = _concat(first.samples, second.samples)
+        samples = concat_samples(first.samples, second.samples)
         return self._result("approach", second.ended, second.ok, t0, samples, second.collision)
 
     def close_gripper(self) -> PrimitiveResult:
@@ -572,7 +386,7 @@ class Robot:
         F/T-monitored as a controller that knows it squeezes would (paper §5.1: the object may
         shift while the gripper closes): the squeeze, a force along the closing line through
         the TCP, is expected, so the rule compares the residual without it
-        (`closing_residual_map`) with the closing thresholds; what remains is the gripper
+        (`LoadModel.closing_map`) with the closing thresholds; what remains is the gripper
         pressed against something (the object pushed into the floor, a finger on the floor,
         the gripper's body on the object)."""
         t0 = float(self.data.time)
@@ -580,7 +394,7 @@ class Robot:
         ended, col, samples, peak = self._gripper_move(
             0.0, g.close_time, 0.15, monitor=True, name="close",
             thresholds=(ft.closing_force_threshold_n, ft.closing_torque_threshold_nm),
-            residual_map=self.closing_residual_map(),
+            residual_map=self.load.closing_map(),
         )  # fmt: skip
         if ended == "collision":
             res = self._result("close", ended, False, t0, samples, col)
@@ -609,7 +423,7 @@ class Robot:
             mujoco.mj_step(self.model, self.data)
             s = self.data.sensordata[self._sens]
             a = s[6:9]
-            acc += float(s[0:3] @ a) / float(a @ a) - self._load_mass
+            acc += float(s[0:3] @ a) / float(a @ a) - self.load.mass
         return acc / steps
 
     def lift(self, height: float | None = None) -> PrimitiveResult:
@@ -647,7 +461,7 @@ class Robot:
                 break
         samples = parts[0]
         for more in parts[1:]:
-            samples = _concat(samples, more)
+            samples = concat_samples(samples, more)
         if held:
             self.set_payload(max(mass, 0.0), self._payload_com_estimate())
         ended = "held" if held else "slipped"
@@ -657,8 +471,8 @@ class Robot:
         """Payload centre of mass (sensor frame) from the static torque: tau = c x F gives c
         up to its component along F; that component is set to the TCP's depth."""
         s = self.data.sensordata[self._sens]
-        f = s[0:3] - self._load_mass * s[6:9]
-        tau = s[3:6] - np.cross(self._load_mass * self._load_com, s[6:9])
+        f = s[0:3] - self.load.mass * s[6:9]
+        tau = s[3:6] - np.cross(self.load.mass * self.load.com, s[6:9])
         ff = float(f @ f)
         if ff < 1e-6:
             return np.zeros(3)
@@ -697,21 +511,5 @@ class Robot:
         return self.move_joints(np.asarray(self.platform.arm.park), name="park")
 
 
-def _omega_products(omega: np.ndarray) -> tuple[float, ...]:
-    """The six products of an angular velocity's components (xx, yy, zz, xy, xz, yz)."""
-    wx, wy, wz = (float(v) for v in omega)
-    return (wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz)
-
-
 def _with_peak(res: PrimitiveResult, peak: tuple[float, float]) -> PrimitiveResult:
     return replace(res, peak_residual=peak)
-
-
-def _concat(a: Samples, b: Samples) -> Samples:
-    return Samples(
-        np.concatenate([a.t, b.t]),
-        np.concatenate([a.q, b.q]),
-        np.concatenate([a.ft, b.ft]),
-        np.concatenate([a.gap, b.gap]),
-        np.concatenate([a.residual, b.residual]),
-    )

@@ -37,8 +37,9 @@ from graspexp.fsm import StateMachine
 from graspexp.log import TrialLog
 from graspexp.objects import load_object
 from graspexp.planner import Planner, PlanResult
+from graspexp.primitive_result import PrimitiveResult
 from graspexp.records import PlanSummary, Timing, TrialRecord
-from graspexp.robot import PrimitiveResult, Robot
+from graspexp.robot import Robot
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose
 from graspexp.supervisor import Supervisor

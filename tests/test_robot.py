@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from graspexp.kinematics import MIN_JERK_PEAK, TOP_DOWN, path_trajectory
-from graspexp.robot import PrimitiveResult, Robot
+from graspexp.primitive_result import PrimitiveResult
+from graspexp.robot import Robot
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose, axis_angle_to_quat, matrix_to_quat, quat_mul
 from graspexp.supervisor import Supervisor, robot_contacts
@@ -57,7 +58,7 @@ def test_still_empty_gripper_residual_is_tiny(robot):
     assert np.linalg.norm(robot.residual()[:3]) < 0.05
     assert np.linalg.norm(robot.residual()[3:]) < 0.01
     expected = robot.expected_wrench()[:3]
-    assert np.linalg.norm(expected) == pytest.approx(robot._load_mass * G, rel=2e-3)
+    assert np.linalg.norm(expected) == pytest.approx(robot.load.mass * G, rel=2e-3)
 
 
 def test_free_motion_stays_below_the_collision_threshold(robot, platform):
@@ -98,7 +99,7 @@ def test_top_down_grasp_of_the_pan_handle_lifts_it(robot, pan):
     assert lift.payload_mass == pytest.approx(pan.mass, rel=0.03)
     rot = scene.data.site_xmat[scene.ids.ft_site].reshape(3, 3)
     force_world = rot @ scene.data.sensordata[scene.ids.ft_force]
-    assert force_world[2] == pytest.approx((robot._load_mass + pan.mass) * G, abs=0.1)
+    assert force_world[2] == pytest.approx((robot.load.mass + pan.mass) * G, abs=0.1)
     assert np.linalg.norm(robot.residual()[:3]) < 0.1  # payload added to the model
     assert robot_contacts(scene) == []  # the supervisor sees no collision
     assert len(lift.samples) > 10 and lift.samples.q.shape[1] == 6
@@ -295,7 +296,7 @@ def test_the_closing_residual_leaves_out_the_squeeze_and_nothing_else(robot):
     u = rot.T @ d.site_xmat[ids.tcp_site].reshape(3, 3)[:, 1]
     z = rot.T @ d.site_xmat[ids.tcp_site].reshape(3, 3)[:, 2]
     p = rot.T @ (d.site_xpos[ids.tcp_site] - d.site_xpos[ids.ft_site])
-    proj = robot._squeeze
+    proj = robot.load.squeeze
 
     def wrench(force, at):
         return np.concatenate([force, np.cross(at, force)])
@@ -306,7 +307,7 @@ def test_the_closing_residual_leaves_out_the_squeeze_and_nothing_else(robot):
     off = wrench(30.0 * u, p + 0.02 * z)  # applied 2 cm beyond the TCP along the fingers
     assert np.linalg.norm((proj @ off)[3:]) == pytest.approx(0.6, rel=1e-6)
     # The map from readings is the projection of the free-motion one.
-    assert np.allclose(robot.closing_residual_map(), proj @ robot._residual_map)
+    assert np.allclose(robot.load.closing_map(), proj @ robot.load.residual_map)
 
 
 def test_closing_on_an_off_centre_handle_is_not_a_collision(robot):
@@ -338,13 +339,13 @@ def test_the_expected_wrench_includes_the_loads_rotation(robot):
         d.qpos[:], d.qvel[:], d.ctrl[:], d.time = state
         mujoco.mj_forward(robot.scene.model, d)
         if not rotating:  # the model without the rotational terms
-            robot._rotating_map[:, 12:] = 0.0
+            robot.load.rotating_map[:, 12:] = 0.0
         _, col, _, peak = robot._execute(
             traj, 0.07, monitor=True, name="approach", thresholds=(1e9, 1e9)
         )
         assert col is None and robot_contacts(robot.scene, include_pads_on_object=True) == []
         peaks.append(peak[0])
-    robot._update_residual_map()
+    robot.load.set_payload(0.0)  # rebuilds the maps
     ft = robot.platform.ft
     assert peaks[0] < 0.01 * ft.force_threshold_n
     assert peaks[1] > 0.5 * ft.force_threshold_n, peaks
