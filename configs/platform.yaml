@@ -83,33 +83,32 @@ gripper:
 ft:
   # The free-motion rule (the approach: the planned path, then the line; robot.py): the
   # low-passed residual |F_measured - F_expected| or |tau_...| above these is a collision.
-  # Set from a measured false-alarm rate on approaches whose truth is known:
-  # assets/calibration/approach_peaks.json, the peak residual of 1,500 approaches of the three
-  # objects with the rule off (1,082 clean: nothing touched but the fingers in the foam within
-  # the paper's slight push, graspexp/audit.py foam_force_n(), by the supervisor's contacts
-  # watched every check; graspexp/ft_calibration.py; the command is in
-  # assets/calibration/README.md). At 1 false alarm in 1,000 clean approaches, measured: the
-  # largest clean peaks, which none of the 1,082 exceeds. The slight push into the LD33 foam
-  # (10 mm, 28.8 N on both fingertips) is what sets them: a sensor that stopped the fingers
-  # sooner would forbid the paper's grasps of thin objects lying on the foam (§5.1). On the
-  # same approaches they detect 363 of the 418 that were not clean (the hand-set 6 N /
-  # 0.8 N m, before, alarmed on 328 of the 1,082 clean ones).
-  force_threshold_n: 29.67
-  torque_threshold_nm: 3.317
+  # Set from a measured false-alarm rate on the trials' own approaches, whose truth is known:
+  # assets/calibration/approach_peaks.json, the peak residual of 1,292 approaches of trials of
+  # the three objects with the rule off (597 clean: nothing touched but the fingers in the
+  # foam within the paper's slight push, 10 mm deep, graspexp/audit.py benign, by the
+  # supervisor's contacts watched every check; graspexp/ft_calibration.py; the commands are in
+  # assets/calibration/README.md). At 1 false alarm in 1,000 clean approaches: fewer were
+  # measured, so the larger of the largest clean peaks and a fitted generalized Pareto tail's
+  # quantile (23.78 N, 2.139 N m), raised to what the slight push itself reads (both fingertips
+  # the pads' half-height into the foam, 26.74 N), rounded up: the rule lets the paper's grasp
+  # of a thin object lying on the foam through (§5.1). On the same approaches they detect 444
+  # of the 695 that were not clean.
+  force_threshold_n: 26.74
+  torque_threshold_nm: 2.139
   # While closing, the residual without the squeeze (robot.py, closing_residual_map) against
   # thresholds set from a measured false-alarm rate on closings whose truth is known:
   # assets/calibration/closing_peaks.json, the peak closing residual (the sensor's noise, the
-  # low-pass) of 936 closings (878 with nothing but the pads on the object and the fingers in
-  # the foam within the slight push, 58 with another contact; graspexp/audit.py), from the
-  # three objects' initial densities with the closing rule off (the command is in
-  # assets/calibration/README.md; `graspexp audit` prints the rates). A 100 N squeeze on a
-  # sloped surface presses the object into the floor with tens of newtons, which the sensor
-  # reads. The thresholds of 0.5% false alarms (4 of 878; each the third largest clean peak)
-  # detect the same 1 of the 58 as those of 1%, with half the false alarms: the point of the
-  # measured curve where fewer false alarms cost no detection. The sensor cannot tell a
-  # closing collision from a squeeze: at 5% false alarms it detects 6 of 58.
-  closing_force_threshold_n: 85.4
-  closing_torque_threshold_nm: 6.35
+  # low-pass) of the 804 closings of the same runs whose approach stayed within the
+  # free-motion thresholds (732 with nothing but the pads on the object and the fingers in
+  # the foam within the slight push, 72 with another contact; graspexp/audit.py; `graspexp
+  # audit` prints the rates). A 100 N squeeze on a sloped surface presses the object into the
+  # floor with tens of newtons, which the sensor reads. The thresholds of 0.5% false alarms
+  # (2 of 732) detect the same 1 of the 72 as those of 1%, with fewer false alarms: the point
+  # of the measured curve where fewer false alarms cost no detection. The sensor cannot tell a
+  # closing collision from a squeeze: at 5% false alarms it detects 7 of 72.
+  closing_force_threshold_n: 95.54
+  closing_torque_threshold_nm: 6.624
   check_every: 1           # steps between residual checks (1 = every 2 ms)
   # The controller's low-pass of the residual (first order, at the checks' 500 Hz; graspexp/
   # robot.py): a tenth of the sampling rate, the usual bandwidth of a signal sampled at that

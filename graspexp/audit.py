@@ -13,12 +13,14 @@ the truth when:
 - void_grasp (E_r): the object's material lay between the pads' faces as the fingers stopped
   closing (`supervisor.Supervisor.object_between_pads`; a pad grazing an edge beside a closed
   gap is not);
-- ft_collision (E_r): nothing but benign contacts touched when the sensor fired: the fingers in
-  the foam pushed no harder than `foam_force_n()` in all (the paper's gripper may "push slightly
-  into the floor", §5.1), and, while closing, the pads on the object (the squeeze); or
-  nothing at all (the F/T model's own error). Fingers pushed harder into the foam are a ground
-  collision, and any part on the object during the approach an object collision, both E_r in
-  the paper;
+- ft_collision (E_r): nothing but benign contacts touched when the sensor fired (while
+  closing) or on the way to it (in the approach, the supervisor watching every check): the
+  fingers in the foam pushed at most SLIGHT_PUSH_M into it (the paper's gripper may "push
+  slightly into the floor", §5.1; in the approach, nor would the line's end have pushed them
+  deeper), and, while closing, the pads on the object (the squeeze); or nothing at all (the
+  F/T model's own error). Fingers pushed deeper into the foam are a
+  ground collision, and any part on the object during the approach an object collision, both
+  E_r in the paper;
 - supervisor_collision (E_r): the supervisor's rule is itself ground truth (the object
   visibly pushed), so it cannot disagree; it is listed with its count.
 
@@ -34,12 +36,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
-from graspexp.config import FoamSection, load_platform
-from graspexp.foam import stress
 from graspexp.records import TrialRecord
 
 #: The object counts as lifted when its centroid rose at least this much (m) between the
@@ -61,24 +60,6 @@ PADS = ("finger_left_pad", "finger_right_pad")
 #: on the foam surface"): the pads' half-height (assets/robot/robot.xml, pad size z 0.01), as
 #: deep as the fingertips go to centre the pads on a thin object lying on the surface.
 SLIGHT_PUSH_M = 0.010
-#: The fingertips' bottom faces, both fingers: pad (22 x 3 mm) and plate (22 x 8 mm) each
-#: (robot.xml; tests/test_audit.py checks it against the compiled model).
-FINGERTIP_AREA_M2 = 2 * (0.022 * 0.003 + 0.022 * 0.008)
-
-
-def foam_force_n(foam: FoamSection | None = None) -> float:
-    """The fingers' total force on the foam (N) at the slight push: the foam's stress at
-    SLIGHT_PUSH_M over its thickness, times FINGERTIP_AREA_M2 (graspexp/foam.py's curve; the
-    platform's foam by default). Pushed harder, the fingers are in a ground collision."""
-    foam = foam or _default_foam()
-    return float(stress(foam, SLIGHT_PUSH_M / foam.thickness)) * FINGERTIP_AREA_M2
-
-
-@lru_cache(maxsize=1)
-def _default_foam() -> FoamSection:
-    return load_platform().floor.foam
-
-
 FINGERS = ("finger_left", "finger_right")
 
 
@@ -88,13 +69,13 @@ def _pairs(contacts: Iterable[str]) -> list[tuple[str, str]]:
 
 
 def benign(
-    contacts: Iterable[str], floor_force_n: float | None = None, *, squeezing: bool = True
+    contacts: Iterable[str], foam_depth_m: float | None = None, *, squeezing: bool = True
 ) -> bool:
     """Whether true contacts ('robot_geom/other_geom') are nothing but finger parts in the foam
-    (paper §5.1) pushing on it with at most `foam_force_n()` in all (`floor_force_n`, N; None:
-    not recorded, as in older logs, and not judged) and, when `squeezing` (closing), pads on
-    the object."""
-    if floor_force_n is not None and floor_force_n > foam_force_n():
+    (paper §5.1) pushed at most SLIGHT_PUSH_M into it (`foam_depth_m`, m, the deepest part's
+    push; None: not recorded, as in older logs, and not judged) and, when `squeezing`
+    (closing), pads on the object."""
+    if foam_depth_m is not None and foam_depth_m > SLIGHT_PUSH_M:
         return False
     for robot, other in _pairs(contacts):
         pad_on_object = squeezing and robot in PADS and other != "floor"
@@ -141,10 +122,26 @@ def disagrees(record: TrialRecord) -> bool | None:
         if not isinstance(event, Mapping) or "true_contacts" not in event:
             return None
         closing = event.get("during") == "close"
-        return benign(event["true_contacts"], event.get("floor_force_n"), squeezing=closing)
+        seen = truth.get("approach")
+        if not closing and seen is not None:
+            return benign(seen["contacts"], _approach_depth(seen), squeezing=False)
+        return benign(event["true_contacts"], event.get("foam_depth_m"), squeezing=closing)
     if reason == "supervisor_collision":
         return False
     return None
+
+
+def _approach_depth(seen: Mapping) -> float | None:
+    """How deep an approach pushed, or was going to push, the fingers into the foam (m): the
+    deepest push on the way, or, when a finger touched the foam, the line end's target depth
+    (`target_depth_m`) if deeper: an alarm on the way to a push beyond the slight push is the
+    ground collision detected early, not a false alarm."""
+    depth = seen.get("foam_depth_m")
+    in_foam = any(other == "floor" for _robot, other in _pairs(seen["contacts"]))
+    target = seen.get("target_depth_m")
+    if depth is None or not in_foam or target is None:
+        return depth
+    return max(depth, target)
 
 
 @dataclass(frozen=True)
@@ -198,8 +195,23 @@ def closing_peaks(records: Sequence[TrialRecord]) -> tuple[np.ndarray, np.ndarra
             continue
         close = r.truth["close"]
         peaks.append((r.closing["peak_force_n"], r.closing["peak_torque_nm"]))
-        clean.append(benign(close.get("contacts") or (), close.get("floor_force_n")))
+        clean.append(benign(close.get("contacts") or (), close.get("foam_depth_m")))
     return np.array(peaks, float).reshape(-1, 2), np.array(clean, bool)
+
+
+def reached_closing(
+    records: Sequence[TrialRecord], free_motion: tuple[float, float]
+) -> list[TrialRecord]:
+    """The records whose approach the free-motion rule at `free_motion` (force N, torque N m)
+    would have let end (its recorded peak residual within both, or no peak recorded): in a
+    run with that rule off as well, the closings a trial under the rule reaches."""
+    f, t = free_motion
+    out = []
+    for r in records:
+        peak = r.approach_peak
+        if peak is None or (peak["peak_force_n"] <= f and peak["peak_torque_nm"] <= t):
+            out.append(r)
+    return out
 
 
 def closing_calibration(
@@ -246,16 +258,22 @@ def peaks_json(records: Sequence[TrialRecord]) -> dict:
 
 
 def audit_lines(
-    records: Sequence[TrialRecord], thresholds: tuple[float, float] | None
+    records: Sequence[TrialRecord],
+    thresholds: tuple[float, float] | None,
+    free_motion: tuple[float, float] | None = None,
 ) -> list[str]:
     """The audit of `records` as text lines, and the closing rule at `thresholds` (force N,
-    torque N m) with the thresholds of 0.5%, 1%, 2% and 5% false alarms on these closings."""
+    torque N m) with the thresholds of 0.5%, 1%, 2% and 5% false alarms on these closings
+    (those whose approach the free-motion rule at `free_motion` would have let end, when
+    given: `reached_closing`)."""
     lines = [f"{len(records)} trials; labels against the truth (the supervisor's):"]
     for row in audit(records):
         share = "–" if row.share is None else f"{100 * row.share:.1f}%"
         extra = f", {row.n_without_truth} without truth" if row.n_without_truth else ""
         lines.append(f"  {row.reason:22s} {row.disagree:5d} of {row.n:5d} disagree ({share}; "
                      f"truth: {AUDITED[row.reason]}){extra}")  # fmt: skip
+    if free_motion is not None:
+        records = reached_closing(records, free_motion)
     peaks, clean = closing_peaks(records)
     if not len(peaks):
         return lines

@@ -268,46 +268,56 @@ def audit_cmd(
     ),
 ) -> None:
     """The label audit of runs' trials against the supervisor's truth, and the closing
-    collision rule's false alarms and detections on their closings (graspexp/audit.py)."""
+    collision rule's false alarms and detections on their closings (those whose approach the
+    configured free-motion rule would have let end; graspexp/audit.py)."""
     import json
 
-    from graspexp.audit import audit_lines, peaks_json
+    from graspexp.audit import audit_lines, peaks_json, reached_closing
     from graspexp.config import load_platform
     from graspexp.log import read_trials
 
     records = [r for log in logs for r in read_trials(log)]
-    if peaks_out is not None:
-        peaks_out.write_text(json.dumps(peaks_json(records)) + "\n")
     ft = load_platform().ft
-    for line in audit_lines(
-        records, (ft.closing_force_threshold_n, ft.closing_torque_threshold_nm)
-    ):
+    free_motion = (ft.force_threshold_n, ft.torque_threshold_nm)
+    if peaks_out is not None:
+        peaks_out.write_text(json.dumps(peaks_json(reached_closing(records, free_motion))) + "\n")
+    closing = (ft.closing_force_threshold_n, ft.closing_torque_threshold_nm)
+    for line in audit_lines(records, closing, free_motion):
         typer.echo(line)
 
 
 @app.command("ft-calibrate")
 def ft_calibrate(
-    objects: list[str] = typer.Argument(..., metavar="OBJECT...", help="Objects to approach."),
-    approaches: int = typer.Option(400, "--approaches", help="Approaches per object."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the drops, grasps, plans and sensor."),
-    workers: int = typer.Option(1, "--workers", help="Objects measured at a time."),
+    logs: list[Path] = typer.Argument(
+        ..., metavar="LOG.mcap...", help="Runs made with the free-motion rule off."
+    ),
     out: Path = typer.Option(None, "--out", help="Write the approaches' peaks and truth (JSON)."),
     config: Path = ConfigOpt,
     overrides: list[str] = SetOpt,
 ) -> None:
-    """Measure the peak F/T residual of approaches with the free-motion rule off, and the
-    thresholds of 1 false alarm in 100, 1,000 and 10,000 clean ones (graspexp/ft_calibration.py)."""
+    """The peak F/T residual of the runs' approaches against their truth and of the slight push
+    into the foam, and the thresholds of 1 false alarm in 100, 1,000 and 10,000 clean
+    approaches (graspexp/ft_calibration.py; how to make the runs:
+    assets/calibration/README.md)."""
     import json
 
     from graspexp.config import load_experiment
-    from graspexp.ft_calibration import measure, peaks_json, report_lines
+    from graspexp.errors import LogError
+    from graspexp.ft_calibration import approach_peaks, peaks_json, report_lines, slight_push_peaks
+    from graspexp.log import read_header, read_trials
 
-    run_config = load_experiment(config, list(overrides))
-    peaks = measure(objects, approaches, run_config, seed, workers)
+    platform = load_experiment(config, list(overrides)).platform
+    peaks = []
+    for log in logs:
+        header = read_header(log)
+        if header is None or "object" not in header:
+            raise LogError(f"{log}: not a graspexp run log (no run header)")
+        peaks += approach_peaks(str(header["object"]), read_trials(log))
+    pushes = slight_push_peaks(platform)
     if out is not None:
-        out.write_text(json.dumps(peaks_json(peaks)) + "\n")
-    ft = run_config.platform.ft
-    for line in report_lines(peaks, (ft.force_threshold_n, ft.torque_threshold_nm)):
+        out.write_text(json.dumps(peaks_json(peaks, pushes)) + "\n")
+    ft = platform.ft
+    for line in report_lines(peaks, (ft.force_threshold_n, ft.torque_threshold_nm), pushes):
         typer.echo(line)
 
 

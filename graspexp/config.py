@@ -206,10 +206,10 @@ class FTSection(Frozen):
     """Collision detection from the F/T residual: thresholds (N, N m), check period (steps),
     the controller's low-pass of the residual (cut-off, Hz) and the sensor (`sensor`)."""
 
-    force_threshold_n: Positive = 29.67
-    torque_threshold_nm: Positive = 3.317
-    closing_force_threshold_n: Positive = 85.4
-    closing_torque_threshold_nm: Positive = 6.35
+    force_threshold_n: Positive = 26.74
+    torque_threshold_nm: Positive = 2.139
+    closing_force_threshold_n: Positive = 95.54
+    closing_torque_threshold_nm: Positive = 6.624
     check_every: Annotated[int, Field(ge=1, le=50)] = 1
     filter_cutoff_hz: Positive = 50.0
     sensor: FTSensorSection = FTSensorSection()

@@ -111,9 +111,11 @@ class TrialRecord:
     timing (wall clock). The rest is what happened on the way, None when it did not: plan,
     payload_mass (kg, weighed after the lift), candidate_rank (best-achievable), settled
     (the dropped object came to rest), and the JSON detail of perception, supervisor (what the
-    supervisor saw), ft_collision (the residual and the true contacts), closing (the peak
-    closing residual, the squeeze removed: peak_force_n, peak_torque_nm), truth (what truly
-    held the object as the fingers stopped closing, 'close', and after the lift's check,
+    supervisor saw), ft_collision (the residual and the true contacts), approach_peak (the
+    approach's peak low-passed residual, as the free-motion rule read it: peak_force_n,
+    peak_torque_nm), closing (the peak closing residual, the squeeze removed: likewise),
+    truth (what truly touched during the approach, 'approach': supervisor.ContactWatch;
+    what held the object as the fingers stopped closing, 'close', and after the lift's check,
     'lift': supervisor.Supervisor.grip_truth; graspexp/audit.py reads it) and
     supervisor_moves_object (why the supervisor moved the object after this trial).
     """
@@ -142,6 +144,7 @@ class TrialRecord:
     perception: Mapping[str, Any] | None = None
     supervisor: Mapping[str, Any] | None = None
     ft_collision: Mapping[str, Any] | None = None
+    approach_peak: Mapping[str, Any] | None = None
     closing: Mapping[str, Any] | None = None
     truth: Mapping[str, Any] | None = None
     supervisor_moves_object: str | None = None
@@ -215,6 +218,6 @@ class TrialRecord:
 
 
 _EVENTS = frozenset(
-    {"candidate_rank", "settled", "perception", "supervisor", "ft_collision", "closing",
-     "truth", "supervisor_moves_object"}
+    {"candidate_rank", "settled", "perception", "supervisor", "ft_collision", "approach_peak",
+     "closing", "truth", "supervisor_moves_object"}
 )  # fmt: skip

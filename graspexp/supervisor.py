@@ -51,12 +51,14 @@ MAX_IDLE_STREAK = 200
 @dataclass(frozen=True)
 class Contact:
     """A ground-truth contact of a robot geom with the floor or the object: geom names, world
-    position (3,) m, normal force N."""
+    position (3,) m, normal force N, and depth (m): how far the geoms overlap (MuJoCo's
+    -dist, 0 when they do not), in the foam floor how far the part is pushed into it."""
 
     robot_geom: str
     other_geom: str
     position: np.ndarray
     normal_force: float
+    depth: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -103,8 +105,52 @@ def robot_contacts(scene: Scene, *, include_pads_on_object: bool = False) -> lis
         if not include_pads_on_object and rg in pads and og in objects:
             continue
         mujoco.mj_contactForce(m, d, i, frc)
-        out.append(Contact(m.geom(rg).name, m.geom(og).name, np.array(c.pos), float(frc[0])))
+        out.append(Contact(m.geom(rg).name, m.geom(og).name, np.array(c.pos), float(frc[0]),
+                           max(0.0, -float(c.dist))))  # fmt: skip
     return out
+
+
+class ContactWatch:
+    """The supervisor watching a monitored motion (set as `Robot.watch`, called after every
+    control check): the union of the robot's true contacts with the floor and the object
+    (the pads on the object included), the deepest push into the foam (m) and the largest
+    total force (N) the floor pressed on robot parts with, over the motion so far."""
+
+    def __init__(self, supervisor: Supervisor) -> None:
+        ids = supervisor.scene.ids
+        self.scene = supervisor.scene
+        robot = np.zeros(supervisor.scene.model.ngeom, bool)
+        robot[np.asarray(ids.robot_geoms, int)] = True
+        world = np.zeros_like(robot)
+        world[[ids.floor_geom, *(int(g) for g in ids.object_geoms)]] = True
+        self._robot, self._world = robot, world
+        self.contacts: set[str] = set()
+        self.foam_depth_m = 0.0
+        self.floor_force_n = 0.0
+
+    def __call__(self) -> None:
+        d = self.scene.data
+        if d.ncon == 0:
+            return
+        g = d.contact.geom[: d.ncon]
+        pairs = (self._robot[g[:, 0]] & self._world[g[:, 1]]) | (
+            self._robot[g[:, 1]] & self._world[g[:, 0]]
+        )
+        if not pairs.any():
+            return
+        floor = 0.0
+        for c in robot_contacts(self.scene, include_pads_on_object=True):
+            self.contacts.add(f"{c.robot_geom}/{c.other_geom}")
+            if c.other_geom == "floor":
+                floor += c.normal_force
+                self.foam_depth_m = max(self.foam_depth_m, c.depth)
+        self.floor_force_n = max(self.floor_force_n, floor)
+
+    def truth(self) -> dict:
+        """What the watch saw: 'contacts' ('robot_geom/other_geom', sorted), 'foam_depth_m',
+        'floor_force_n'."""
+        return {"contacts": sorted(self.contacts), "foam_depth_m": self.foam_depth_m,
+                "floor_force_n": self.floor_force_n}  # fmt: skip
 
 
 class Supervisor:
@@ -122,12 +168,38 @@ class Supervisor:
         self.no_ik_streak = 0
         self.idle_streak = 0
         self._hull_planes: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self._kin_data: mujoco.MjData | None = None
+        self._finger_boxes: list[int] = []
 
     # -- what the supervisor sees ------------------------------------------------------------
 
     def object_pose(self) -> Pose:
         """The object's true object_to_world."""
         return self.scene.object_pose()
+
+    def target_foam_depth(self, arm_q: np.ndarray) -> float:
+        """How deep (m) the robot's deepest finger part would be in the foam with the arm at
+        `arm_q` (6,) (the fingers as they are now): the lowest corner of the finger boxes
+        below the floor's surface (z = 0), 0 when all are above it. The supervisor's truth of
+        where a motion was going (an approach line's end), for the label audit."""
+        m, ids = self.scene.model, self.scene.ids
+        if self._kin_data is None:
+            self._kin_data = mujoco.MjData(m)
+            self._finger_boxes = [
+                int(g) for g in ids.robot_geoms
+                if m.geom(int(g)).name.startswith("finger_")
+                and m.geom_type[int(g)] == mujoco.mjtGeom.mjGEOM_BOX
+            ]  # fmt: skip
+        d = self._kin_data
+        d.qpos[:] = self.scene.data.qpos
+        d.qpos[ids.arm_qpos] = arm_q
+        mujoco.mj_kinematics(m, d)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        lowest = np.inf
+        for g in self._finger_boxes:
+            corners = d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+            lowest = min(lowest, float(corners[:, 2].min()))
+        return max(0.0, -lowest)
 
     def contacts(self, *, include_pads_on_object: bool = False) -> list[Contact]:
         """The robot's true contacts with the floor and the object (see `robot_contacts`)."""
@@ -268,7 +340,8 @@ class Supervisor:
         each finger ('finger_left', 'finger_right': all its geoms) presses on the object with;
         'contacts', the robot's other true contacts ('robot_geom/other_geom', with the floor
         and the object; the pads on the object left out); 'floor_force_n', the sum of the
-        normal forces (N) the floor exerts on robot parts."""
+        normal forces (N) the floor exerts on robot parts; 'foam_depth_m', how far (m) the
+        deepest robot part is pushed into the foam (0 when none touches it)."""
         pads = {self.scene.model.geom(int(g)).name for g in self.scene.ids.pad_geoms}
         touching = robot_contacts(self.scene, include_pads_on_object=True)
         on_object = [c for c in touching if c.other_geom != "floor"]
@@ -287,6 +360,8 @@ class Supervisor:
             "floor_force_n": float(
                 sum(c.normal_force for c in touching if c.other_geom == "floor")
             ),
+            "foam_depth_m": max((c.depth for c in touching if c.other_geom == "floor"),
+                                default=0.0),
         }  # fmt: skip
 
     def object_between_pads(self) -> bool:

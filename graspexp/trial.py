@@ -42,7 +42,7 @@ from graspexp.records import PlanSummary, Timing, TrialRecord
 from graspexp.robot import Robot
 from graspexp.scene import build_scene, planner_world_model
 from graspexp.se3 import Pose
-from graspexp.supervisor import Supervisor
+from graspexp.supervisor import ContactWatch, Supervisor
 from graspexp.vision.calibration_error import run_calibration_error
 from graspexp.vision.image_noise import platform_noise
 from graspexp.vision.obstacles import fit_boxes
@@ -96,8 +96,9 @@ class TrialContext:
     perception: dict | None = None  # how the estimate came (unchanged scene, tracked, failure)
     supervisor: dict | None = None  # what the supervisor saw (a push, parts touching)
     ft_collision: dict | None = None  # the F/T alarm's residual and the true contacts
+    approach_peak: dict | None = None  # the approach's peak residual (the free-motion rule's)
     closing: dict | None = None  # the closing residual's peak (the squeeze removed)
-    truth: dict | None = None  # what truly held the object after closing and after the lift
+    truth: dict | None = None  # what truly touched in the approach, closing and after the lift
     supervisor_moves_object: str | None = None  # why the supervisor moves it after the trial
     timing: dict = field(
         default_factory=lambda: {"physics_s": 0.0, "perception_s": 0.0, "planning_s": 0.0}
@@ -232,6 +233,7 @@ class GraspTrials:
             perception=ctx.perception,
             supervisor=ctx.supervisor,
             ft_collision=ctx.ft_collision,
+            approach_peak=ctx.approach_peak,
             closing=ctx.closing,
             truth=ctx.truth,
             supervisor_moves_object=ctx.supervisor_moves_object,
@@ -273,13 +275,14 @@ class GraspTrials:
         if not parts:
             self._log_samples(ctx, res)
         if res.collision is not None:
+            touch = self.supervisor.touch_truth()
             ctx.ft_collision = {
                 **res.collision.to_dict(),
                 "true_contacts": sorted(
                     {f"{c.robot_geom}/{c.other_geom}" for c in
                      self.supervisor.contacts(include_pads_on_object=True)}
                 ),
-                "floor_force_n": self.supervisor.touch_truth()["floor_force_n"],
+                **{k: touch[k] for k in ("floor_force_n", "foam_depth_m")},
             }  # fmt: skip
         return res
 
@@ -427,11 +430,23 @@ class GraspTrials:
     def approach(self, ctx: TrialContext) -> str:
         """Open the fingers (the planner checked the approach with them open), follow the
         planned path to the pre-grasp, then the straight line to the grasp (`Robot.approach`,
-        F/T-monitored); then the supervisor looks for a collision the sensor missed."""
+        F/T-monitored); then the supervisor looks for a collision the sensor missed. What
+        truly touched on the way (the supervisor watching every check), and how deep the
+        fingers would have gone into the foam at the line's end, are recorded for the label
+        audit and the free-motion rule's calibration (graspexp/ft_calibration.py)."""
         if self.scene.finger_gap() < self.platform.gripper.max_opening - 0.001:
             self._do(ctx, self.robot.open_gripper)
         ctx.object_before_close = self.supervisor.object_pose()
-        res = self._do(ctx, self.robot.approach, ctx.plan.path[1:], ctx.approach, parts=True)
+        watch = ContactWatch(self.supervisor)
+        self.robot.watch = watch
+        try:
+            res = self._do(ctx, self.robot.approach, ctx.plan.path[1:], ctx.approach, parts=True)
+        finally:
+            self.robot.watch = None
+        force, torque = res.peak_residual
+        ctx.approach_peak = {"peak_force_n": force, "peak_torque_nm": torque}
+        target = self.supervisor.target_foam_depth(ctx.approach[-1])
+        ctx.truth = {"approach": {**watch.truth(), "target_depth_m": target}}
         if res.ended == "collision":
             return "ft_collision"
         seen = self.supervisor.saw_collision(ctx.object_before_close)
@@ -446,7 +461,10 @@ class GraspTrials:
         res = self._do(ctx, self.robot.close_gripper)
         force, torque = res.peak_residual
         ctx.closing = {"peak_force_n": force, "peak_torque_nm": torque}
-        ctx.truth = {"close": self.supervisor.grip_truth(ctx.object_before_close)}
+        ctx.truth = {
+            **(ctx.truth or {}),
+            "close": self.supervisor.grip_truth(ctx.object_before_close),
+        }
         if res.ended == "collision":
             return "ft_collision"
         if res.ended == "void":

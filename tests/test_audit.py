@@ -10,15 +10,14 @@ import pytest
 
 from graspexp.audit import (
     FINGERS,
-    FINGERTIP_AREA_M2,
     LIFTED_RISE_M,
     SLIGHT_PUSH_M,
     audit,
     benign,
     closing_calibration,
     disagrees,
-    foam_force_n,
     interventions,
+    reached_closing,
     threshold_for,
     thresholds_of_peaks,
 )
@@ -31,14 +30,25 @@ OUTCOME = {"success": "s", "slipped": "e_r", "void_grasp": "e_r", "ft_collision"
            "supervisor_collision": "e_r", "planner_no_path": "e_p"}  # fmt: skip
 
 
-def rec(reason, *, close=None, lift=None, contacts=None, floor_n=None, during="close",
-        closing=None, moved=None):  # fmt: skip
-    truth = {k: v for k, v in (("close", close), ("lift", lift)) if v is not None} or None
+def rec(reason, *, close=None, lift=None, contacts=None, depth=None, during="close",
+        closing=None, moved=None, approach=None, approach_peak=None):  # fmt: skip
+    """A record of `reason` with its truth: `approach` (what touched on the way: contacts,
+    the deepest push into the foam), `close` and `lift` (grip truths), and the F/T alarm's
+    `contacts` and `depth` (m) as it fired `during` a motion."""
+    truth = {k: v for k, v in (("approach", approach), ("close", close), ("lift", lift))
+             if v is not None} or None  # fmt: skip
     ft = None
     if contacts is not None:
-        ft = {"true_contacts": contacts, "floor_force_n": floor_n, "during": during}
+        ft = {"true_contacts": contacts, "foam_depth_m": depth, "during": during}
     return TrialRecord(outcome=OUTCOME[reason], reason=reason, truth=truth, ft_collision=ft,
-                       closing=closing, supervisor_moves_object=moved)  # fmt: skip
+                       approach_peak=approach_peak, closing=closing,
+                       supervisor_moves_object=moved)  # fmt: skip
+
+
+def seen(contacts, depth=0.0, target=0.0):
+    """An approach's truth (supervisor.ContactWatch.truth, and the line end's target depth)."""
+    return {"contacts": list(contacts), "foam_depth_m": depth, "floor_force_n": 0.0,
+            "target_depth_m": target}  # fmt: skip
 
 
 def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0, between=None):
@@ -50,7 +60,8 @@ def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0, between=None):
             if part.startswith(f + "_"):
                 fingers[f] = squeeze
     return {"pads": list(pads), "finger_force_n": fingers, "contacts": list(contacts),
-            "rise_m": rise, "floor_force_n": 0.0, "speed_mps": speed, "spin_radps": 0.0,
+            "rise_m": rise, "floor_force_n": 0.0, "foam_depth_m": 0.0, "speed_mps": speed,
+            "spin_radps": 0.0,
             "between_pads": between}  # fmt: skip
 
 
@@ -71,7 +82,37 @@ def grip(pads, rise, contacts=(), squeeze=100.0, speed=0.0, between=None):
         (rec("ft_collision", contacts=["finger_left_pad/object_hull_0"], during="approach"), False),
         (rec("ft_collision", contacts=["finger_left_plate/floor", "finger_left_pad/floor"]), True),
         (rec("ft_collision", contacts=[]), True),  # nothing touched at all
-        (rec("ft_collision", contacts=["finger_left_pad/floor"], floor_n=40.0), False),  # too deep
+        (rec("ft_collision", contacts=["finger_left_pad/floor"], depth=0.015), False),  # deep
+        (rec("ft_collision", contacts=["finger_left_pad/floor"], depth=0.008), True),  # slight
+        # in the approach, all that touched on the way counts: the object brushed earlier...
+        (
+            rec(
+                "ft_collision",
+                contacts=["finger_left_pad/floor"],
+                during="approach",
+                approach=seen(["finger_left_pad/floor", "finger_left_plate/object_hull_1"]),
+            ),
+            False,
+        ),
+        # ... or only the fingertips lightly in the foam (a false alarm), or deeper
+        (
+            rec(
+                "ft_collision",
+                contacts=["finger_left_pad/floor"],
+                during="approach",
+                approach=seen(["finger_left_pad/floor"], 0.006),
+            ),
+            True,
+        ),
+        (
+            rec(
+                "ft_collision",
+                contacts=["finger_left_pad/floor"],
+                during="approach",
+                approach=seen(["finger_left_pad/floor"], 0.012),
+            ),
+            False,
+        ),
         (rec("ft_collision", contacts=["finger_left_plate/object_hull_3"]), False),
         (rec("ft_collision", contacts=["gripper_housing/floor", "finger_left_pad/floor"]), False),
         (rec("supervisor_collision"), False),
@@ -85,8 +126,8 @@ def test_each_label_is_judged_by_its_truth(record, expected):
 
 def test_benign_contacts_are_pads_on_the_object_and_fingers_in_the_foam():
     assert benign(["finger_right_pad/object_hull_1", "finger_right_jaw/floor"])
-    assert benign(["finger_right_jaw/floor"], foam_force_n())
-    assert not benign(["finger_right_jaw/floor"], 1.5 * foam_force_n())  # a ground collision
+    assert benign(["finger_right_jaw/floor"], SLIGHT_PUSH_M)
+    assert not benign(["finger_right_jaw/floor"], 1.5 * SLIGHT_PUSH_M)  # a ground collision
     assert not benign(["finger_right_jaw/object_hull_1"])
     assert not benign(["link6_flange/floor"])
 
@@ -117,6 +158,17 @@ def test_the_closing_calibration_counts_false_alarms_and_detections():
     assert force == 4.0 and torque == 0.1
 
 
+def test_only_the_closings_the_free_motion_rule_lets_through_are_calibrated():
+    """In a run with both rules off, a closing counts only if its approach's peak stayed
+    within the free-motion thresholds (a trial under the rule would have stopped before)."""
+    peak = {"peak_force_n": 1.0, "peak_torque_nm": 0.1}
+    ok = rec("success", closing=peak, approach_peak={"peak_force_n": 20.0, "peak_torque_nm": 1.0})
+    loud = rec("success", closing=peak, approach_peak={"peak_force_n": 31.0, "peak_torque_nm": 1.0})
+    turn = rec("success", closing=peak, approach_peak={"peak_force_n": 2.0, "peak_torque_nm": 4.0})
+    old = rec("success", closing=peak)  # no approach peak recorded
+    assert reached_closing([ok, loud, turn, old], (30.0, 3.0)) == [ok, old]
+
+
 def test_interventions_are_counted_by_reason():
     got = interventions([rec("success", moved="landed outside"), rec("supervisor_collision"),
                          rec("success", moved="landed outside"), rec("success")])  # fmt: skip
@@ -142,17 +194,9 @@ def test_the_closing_thresholds_are_the_measured_half_percent_false_alarm_ones(p
     assert (over & ~clean).sum() == (over1 & ~clean).sum()
 
 
-def test_the_slight_push_is_the_pads_half_height_into_the_platforms_foam(pan, platform):
+def test_the_slight_push_is_the_pads_half_height(pan, platform):
     from graspexp.scene import build_scene
 
     scene = build_scene(pan, platform)
-    m = scene.model
-    pad, plate = m.geom("finger_left_pad").size, m.geom("finger_left_plate").size
-    assert SLIGHT_PUSH_M == pytest.approx(pad[2])
-    assert FINGERTIP_AREA_M2 == pytest.approx(2 * 4 * (pad[0] * pad[1] + plate[0] * plate[1]))
+    assert SLIGHT_PUSH_M == pytest.approx(scene.model.geom("finger_left_pad").size[2])
     scene.close()
-    foam = platform.floor.foam
-    # the curve read by hand: 10 mm of 30 mm is 33.3 %, between 25 % (40 kPa) and 40 % (75)
-    kpa = 40.0 + (1 / 3 - 0.25) / 0.15 * 35.0
-    assert foam.thickness == pytest.approx(0.030) and foam.curve[0] == (0.25, 40.0)
-    assert foam_force_n() == pytest.approx(kpa * 1e3 * FINGERTIP_AREA_M2)

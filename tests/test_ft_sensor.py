@@ -1,22 +1,21 @@
 """The F/T sensor as the robot reads it (graspexp/robot.py): the datasheet's noise on every
 reading, the tare's offset per monitored motion, the controller's low-pass, and the exact
-sensor of the ideal profile; the ground-truth watch of the F/T calibration
-(graspexp/ft_calibration.py)."""
+sensor of the ideal profile; the supervisor's watch of a monitored motion, the truth of the
+F/T calibration (graspexp/ft_calibration.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from graspexp.audit import benign, foam_force_n
+from graspexp.audit import SLIGHT_PUSH_M, benign
 from graspexp.config import load_platform
 from graspexp.errors import ConfigError
-from graspexp.ft_calibration import _ContactWatch
 from graspexp.kinematics import TOP_DOWN
 from graspexp.robot import Robot
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose
-from graspexp.supervisor import Supervisor
+from graspexp.supervisor import ContactWatch, Supervisor
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -117,24 +116,26 @@ def test_the_filter_cutoff_must_lie_below_the_checks_nyquist_frequency():
 
 def test_the_calibrations_watch_sees_the_fingers_pushed_into_the_foam(scene, platform):
     """The F/T calibration's ground truth: called after every check of a monitored motion,
-    the watch gathers the robot's true contacts and the largest floor force; a top-down push
-    3 cm into the foam (the rule out of the way) is no benign contact, a move in the air
-    touches nothing."""
+    the watch gathers the robot's true contacts, the deepest push into the foam and the largest
+    floor force; a top-down push of the fingertips 2 cm into the foam (the TCP, midway along
+    the 20 mm pads, driven 3 cm below the surface; the rule out of the way) is no benign
+    contact, a move in the air touches nothing."""
     blind = platform.model_copy(
         update={"ft": platform.ft.model_copy(update={"force_threshold_n": 1e9,
                                                      "torque_threshold_nm": 1e9})}
     )  # fmt: skip
     robot = _at_home(scene, blind)
-    watch = _ContactWatch(Supervisor(scene, robot))
+    watch = ContactWatch(Supervisor(scene, robot))
     robot.watch = watch
     above = Pose(np.array([0.40, 0.20, 0.08]), TOP_DOWN)
     robot.move_joints(robot.kin.solve(above, scene.arm_q(), robot.rng).q, monitor=True)
-    assert watch.contacts == set() and watch.floor_force_n == 0.0
+    assert watch.contacts == set() and watch.floor_force_n == watch.foam_depth_m == 0.0
     res = robot.move_line(Pose(np.array([0.40, 0.20, -0.03]), TOP_DOWN), 0.08, monitor=True,
                           name="approach")  # fmt: skip
     assert res.ended == "done"
     assert any(c.startswith("finger_") and c.endswith("/floor") for c in watch.contacts)
-    assert watch.floor_force_n > foam_force_n()
-    assert not benign(watch.contacts, watch.floor_force_n, squeezing=False)
+    # deeper than the slight push, at most as deep as the fingertips were driven (4 cm)
+    assert SLIGHT_PUSH_M < watch.foam_depth_m <= 0.04
+    assert not benign(watch.contacts, watch.foam_depth_m, squeezing=False)
     pushed = np.linalg.norm(res.samples.residual[:, :3], axis=1).max()
     assert pushed > 0.5 * watch.floor_force_n  # the sensor reads the push

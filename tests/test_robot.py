@@ -220,9 +220,9 @@ def _drive_and_time(robot, target: Pose) -> tuple[float, float]:
 
 def test_driving_into_the_floor_is_an_ft_collision(robot):
     """The foam yields under the fingertips (paper §5.1: the gripper pushes slightly into it
-    to grasp thin objects); pushing on is a collision. The free-motion threshold is the largest
-    clean approach's peak, which the slight push sets (10 mm into the 30 mm LD33 mat: 28.8 N on
-    both fingertips, graspexp/audit.py foam_force_n): the fingertips read it about 10 mm in."""
+    to grasp thin objects); pushing on is a collision. Both fingertips pressed straight down
+    carry 28.8 N 10 mm into the 30 mm LD33 mat; the free-motion threshold (26.74 N) is what
+    the slight push itself reads, 9.5 mm in: driven on, they read it 5-15 mm in."""
     below = Pose(np.array([0.40, -0.20, -0.03]), TOP_DOWN)
     pre = below @ Pose(np.array([0.0, 0.0, -0.08]), IDENTITY)
     robot.move_joints(robot.kin.solve(pre, robot.scene.arm_q(), robot.rng).q)
