@@ -114,16 +114,21 @@ class ContactWatch:
     """The supervisor watching a monitored motion (set as `Robot.watch`, called after every
     control check): the union of the robot's true contacts with the floor and the object
     (the pads on the object included), the deepest push into the foam (m) and the largest
-    total force (N) the floor pressed on robot parts with, over the motion so far."""
+    total force (N) the floor pressed on robot parts with, over the motion so far.
+    (`robot_contacts`' truth, read from the contact arrays at once: it runs every 2 ms.)"""
 
     def __init__(self, supervisor: Supervisor) -> None:
-        ids = supervisor.scene.ids
-        self.scene = supervisor.scene
-        robot = np.zeros(supervisor.scene.model.ngeom, bool)
+        scene = supervisor.scene
+        ids, m = scene.ids, scene.model
+        self.scene = scene
+        robot = np.zeros(m.ngeom, bool)
         robot[np.asarray(ids.robot_geoms, int)] = True
         world = np.zeros_like(robot)
         world[[ids.floor_geom, *(int(g) for g in ids.object_geoms)]] = True
         self._robot, self._world = robot, world
+        self._floor = ids.floor_geom
+        self._names = [m.geom(g).name for g in range(m.ngeom)]
+        self._frc = np.zeros(6)
         self.contacts: set[str] = set()
         self.foam_depth_m = 0.0
         self.floor_force_n = 0.0
@@ -132,19 +137,26 @@ class ContactWatch:
         d = self.scene.data
         if d.ncon == 0:
             return
-        g = d.contact.geom[: d.ncon]
-        pairs = (self._robot[g[:, 0]] & self._world[g[:, 1]]) | (
-            self._robot[g[:, 1]] & self._world[g[:, 0]]
-        )
-        if not pairs.any():
+        con = d.contact
+        g = con.geom
+        first = self._robot[g[:, 0]]
+        hit = (first & self._world[g[:, 1]]) | (self._robot[g[:, 1]] & self._world[g[:, 0]])
+        if not hit.any():
             return
-        floor = 0.0
-        for c in robot_contacts(self.scene, include_pads_on_object=True):
-            self.contacts.add(f"{c.robot_geom}/{c.other_geom}")
-            if c.other_geom == "floor":
-                floor += c.normal_force
-                self.foam_depth_m = max(self.foam_depth_m, c.depth)
-        self.floor_force_n = max(self.floor_force_n, floor)
+        idx = np.flatnonzero(hit)
+        rg = np.where(first[idx], g[idx, 0], g[idx, 1])
+        og = np.where(first[idx], g[idx, 1], g[idx, 0])
+        names = self._names
+        for r, o in set(zip(rg.tolist(), og.tolist(), strict=True)):
+            self.contacts.add(f"{names[r]}/{names[o]}")
+        on_floor = idx[og == self._floor]
+        if len(on_floor):
+            self.foam_depth_m = max(self.foam_depth_m, float(-con.dist[on_floor].min()))
+            floor = 0.0
+            for i in on_floor.tolist():
+                mujoco.mj_contactForce(self.scene.model, d, i, self._frc)
+                floor += self._frc[0]
+            self.floor_force_n = max(self.floor_force_n, floor)
 
     def truth(self) -> dict:
         """What the watch saw: 'contacts' ('robot_geom/other_geom', sorted), 'foam_depth_m',

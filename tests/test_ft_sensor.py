@@ -15,7 +15,7 @@ from graspexp.kinematics import TOP_DOWN
 from graspexp.robot import Robot
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose
-from graspexp.supervisor import ContactWatch, Supervisor
+from graspexp.supervisor import ContactWatch, Supervisor, robot_contacts
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -137,5 +137,9 @@ def test_the_calibrations_watch_sees_the_fingers_pushed_into_the_foam(scene, pla
     # deeper than the slight push, at most as deep as the fingertips were driven (4 cm)
     assert SLIGHT_PUSH_M < watch.foam_depth_m <= 0.04
     assert not benign(watch.contacts, watch.foam_depth_m, squeezing=False)
+    # what the watch gathered holds the truth of the last check (supervisor.robot_contacts)
+    now = robot_contacts(scene, include_pads_on_object=True)
+    assert {f"{c.robot_geom}/{c.other_geom}" for c in now} <= watch.contacts
+    assert max(c.depth for c in now) <= watch.foam_depth_m
     pushed = np.linalg.norm(res.samples.residual[:, :3], axis=1).max()
     assert pushed > 0.5 * watch.floor_force_n  # the sensor reads the push
