@@ -18,9 +18,8 @@ the truth when:
   fingers in the foam pushed at most SLIGHT_PUSH_M into it (the paper's gripper may "push
   slightly into the floor", §5.1; in the approach, nor would the line's end have pushed them
   deeper), and, while closing, the pads on the object (the squeeze); or nothing at all (the
-  F/T model's own error). Fingers pushed deeper into the foam are a
-  ground collision, and any part on the object during the approach an object collision, both
-  E_r in the paper;
+  F/T model's own error). Fingers pushed deeper into the foam are a ground collision, and any
+  part on the object during the approach an object collision, both E_r in the paper;
 - supervisor_collision (E_r): the supervisor's rule is itself ground truth (the object
   visibly pushed), so it cannot disagree; it is listed with its count.
 

@@ -312,6 +312,11 @@ def ft_calibrate(
         header = read_header(log)
         if header is None or "object" not in header:
             raise LogError(f"{log}: not a graspexp run log (no run header)")
+        ft = header.get("config", {}).get("platform", {}).get("ft", {})
+        if min(ft.get("force_threshold_n", 0.0), ft.get("torque_threshold_nm", 0.0)) < 1e6:
+            raise LogError(f"{log}: made with the free-motion rule on (its approaches stop at "
+                           "its alarms); run with --set platform.ft.force_threshold_n=1e9 "
+                           "--set platform.ft.torque_threshold_nm=1e9")  # fmt: skip
         peaks += approach_peaks(str(header["object"]), read_trials(log))
     pushes = slight_push_peaks(platform)
     if out is not None:

@@ -50,9 +50,9 @@ from graspexp.scene import build_scene
 from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
 from graspexp.supervisor import ContactWatch, Supervisor
 
-#: The tail fitted above this quantile of the clean peaks (`tail_quantile`), to at least this
-#: many of them.
+#: The tail is fitted above this quantile of the clean peaks (`tail_quantile`) ...
 TAIL_FROM = 0.9
+#: ... to at least this many peaks above it.
 MIN_EXCESSES = 20
 
 

@@ -131,7 +131,8 @@ def _approach(i: int, force: float, contacts: list[str], depth: float):
 def test_ft_calibrate_reads_the_trials_approaches_from_their_logs(tmp_path):
     """`graspexp ft-calibrate LOG...`: each approach a trial recorded, clean by its truth (the
     fingertips at most the slight push into the foam, nothing else touched); a trial without
-    an approach is left out, and a file that is no log is a one-line error."""
+    an approach is left out; a run made with the rule on and a file that is no log are
+    one-line errors."""
     import subprocess
     import sys
 
@@ -146,7 +147,9 @@ def test_ft_calibrate_reads_the_trials_approaches_from_their_logs(tmp_path):
         TrialRecord(outcome="e_p", reason="planner_no_path"),  # no approach
     ]
     log = tmp_path / "trials.mcap"
-    with RunLog(log, {"object": "knife", "mode": "initial", "seed": 0}, fsync_every_s=None) as w:
+    off = {"platform": {"ft": {"force_threshold_n": 1e9, "torque_threshold_nm": 1e9}}}
+    header = {"object": "knife", "mode": "initial", "seed": 0, "config": off}
+    with RunLog(log, header, fsync_every_s=None) as w:
         for i, r in enumerate(records):
             w.write_trial(TrialLog(i), r)
     out = tmp_path / "peaks.json"
@@ -157,6 +160,14 @@ def test_ft_calibrate_reads_the_trials_approaches_from_their_logs(tmp_path):
     data = json.loads(out.read_text())
     assert data["object"] == ["knife"] * 4 and data["clean"] == [True, True, False, False]
     assert data["peak_force_n"] == [4.0, 9.0, 30.0, 2.0]
+    on = tmp_path / "on.mcap"  # a run under the rule: its approaches stop at its alarms
+    with RunLog(on, {**header, "config": {"platform": {"ft": {"force_threshold_n": 26.74,
+                                                               "torque_threshold_nm": 1e9}}}},
+                fsync_every_s=None) as w:  # fmt: skip
+        w.write_trial(TrialLog(0), records[0])
+    r = subprocess.run([sys.executable, "-m", "graspexp.cli", "ft-calibrate", str(on)],
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 2 and "free-motion rule on" in r.stderr
     bad = tmp_path / "notes.txt"
     bad.write_text("not a log\n")
     r = subprocess.run([sys.executable, "-m", "graspexp.cli", "ft-calibrate", str(bad)],
