@@ -1,17 +1,23 @@
-"""The Ray backend: each worker's chain of trials is a Ray actor with its own runner (scene).
+"""The Ray backend: each run is a Ray task, each worker's chain of trials in it a Ray actor with
+its own runner (scene).
 
-The driver (the process that writes the log) keeps one `next_trial` call in flight per actor,
-waits for whichever finishes first and hands its trial to `emit`, as the local backend does;
-the chains are those of workers.py, so a seed and a worker count give the same trials on both
-backends. A trial travels as the pickle the local backend's pipe carries (Ray would hand numpy
-arrays back read-only, in its object store).
+A run task (`stream_run`, a streaming generator that holds no CPU) starts one `ChainActor` per
+unfinished chain; each actor runs its whole chain, streaming every trial the moment it
+finishes (no call per trial: the robot never waits for the driver), until its share of the
+quota is met. The task passes each trial on as it arrives, and the driver (the process that
+writes the log) hands it to `emit`, as the local backend does. The chains are those of
+workers.py, so a seed and a worker count give the same trials on both backends. A trial
+travels as the pickle the local backend's pipe carries (Ray would hand numpy arrays back
+read-only, in its object store). The task runs on the driver's node where it can (trials come
+to the driver anyway), and independent runs' tasks share the cluster (graspexp/run_graph.py).
 
 Faults. An actor that dies (kill -9, out of memory, its node lost) loses the trial in flight:
-the driver starts a fresh actor from the chain's state as the driver logged it, which drops the
-object anew, as a resumed chain does; no trial is lost or counted twice. After
-`MAX_RESTARTS` deaths of one chain the run stops with a WorkerError, its log resumable.
+its run task starts a fresh actor from the chain's state, which drops the object anew, as a
+resumed chain does; no trial is lost or counted twice. After `MAX_RESTARTS` deaths of one chain
+the run stops with a WorkerError, its log resumable. A run task that dies (its actors die with
+it) is started again by the driver from the chains as the driver logged them, as often.
 
-Ray is imported only here, when the backend first runs a chain (`pip install graspexp[ray]`).
+Ray is imported only here, when the backend first runs something (`pip install graspexp[ray]`).
 """
 
 from __future__ import annotations
@@ -21,19 +27,23 @@ import pickle
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
+from typing import NamedTuple
 
 from graspexp.errors import GraspexpError, WorkerError
 from graspexp.threads import SINGLE_THREADED
 from graspexp.workers import Chain, ChainSpec, ChainState, Emit, chain_done
 
-#: Deaths of one chain's actor after which the run stops (resumable) instead of restarting it.
+#: Deaths of one chain's actor (or of a run's task) after which the run stops, resumable.
 MAX_RESTARTS = 3
 #: The object store of a Ray instance the backend starts: trials are small (a few MB).
 OBJECT_STORE_BYTES = 256 * 1024**2
 #: Environment the actors need wherever they run (MuJoCo's GL backend is read at import).
 ACTOR_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
+#: Every task and actor computes as the local backend does (threads.py).
+RUNTIME_ENV = {"env_vars": dict(SINGLE_THREADED)}
 
 
 def import_ray():
@@ -43,6 +53,13 @@ def import_ray():
     except ImportError:
         raise GraspexpError("--backend ray needs Ray: pip install graspexp[ray]") from None
     return ray
+
+
+class _Facts(NamedTuple):
+    """What a run task reads of a trial to follow its chain (ChainState.add)."""
+
+    outcome: str
+    counted: bool
 
 
 class ChainActor:
@@ -59,22 +76,88 @@ class ChainActor:
             spec = replace(spec, density_path=path)
         self.chain = Chain(spec, w, st)
 
-    def next_trial(self) -> bytes:
-        """The chain's next trial, pickled: (TrialLog, TrialRecord)."""
-        return pickle.dumps(self.chain.next(), protocol=pickle.HIGHEST_PROTOCOL)
+    def run(self) -> Iterator[tuple[_Facts, bytes]]:
+        """The chain's trials until its share of the quota is met (a Ray streaming generator):
+        each as its facts and its pickle, (TrialLog, TrialRecord), the moment it finishes."""
+        try:
+            while not self.chain.done:
+                tlog, record = self.chain.next()
+                blob = pickle.dumps((tlog, record), protocol=pickle.HIGHEST_PROTOCOL)
+                yield _Facts(record.outcome, record.counted), blob
+        finally:
+            self.close()
 
     def close(self) -> None:
         self.chain.close()
         if self.copies is not None:
             self.copies.cleanup()
+            self.copies = None
+
+
+def _task_error(ray, exc, w: int | None = None) -> Exception:
+    """The exception a failed Ray call stands for: a GraspexpError stays one (one line, the
+    worker named), anything else is a RuntimeError with the remote traceback."""
+    cause = exc.cause if isinstance(exc, ray.exceptions.RayTaskError) else exc
+    who = "" if w is None else f"worker {w}: "
+    if isinstance(cause, GraspexpError):
+        return cause if w is None else GraspexpError(f"{who}{type(cause).__name__}: {cause}")
+    return RuntimeError(f"{who or 'run task '}failed:\n{exc}")
+
+
+def stream_run(
+    spec: ChainSpec, chains: list[ChainState], density: list, max_restarts: int
+) -> Iterator[bytes]:
+    """A run task (a Ray streaming generator): one ChainActor per unfinished chain, and each
+    trial's pickle as it arrives from any of them, until every chain has met its share.
+    `density`: [ObjectRef of the density file's bytes] or [] (boxed, so that each actor, not
+    this task, fetches it)."""
+    ray = import_ray()
+    remote = ray.remote(num_cpus=1, max_restarts=0, runtime_env=RUNTIME_ENV)(ChainActor)
+    actors, streams, deaths = {}, {}, Counter()
+
+    def start(w: int) -> None:
+        actors[w] = remote.remote(spec, w, replace(chains[w]), density[0] if density else None)
+        streams[w] = actors[w].run.remote()
+
+    for w, st in enumerate(chains):
+        if not chain_done(spec, w, st):
+            start(w)
+    try:
+        while streams:
+            [ready], _ = ray.wait(list(streams.values()), num_returns=1)
+            w = next(k for k, s in streams.items() if s is ready)
+            try:
+                facts, blob = ray.get(next(ready))
+            except StopIteration:  # the chain met its share; its actor has closed its robot
+                del streams[w]
+                ray.kill(actors.pop(w))
+                continue
+            except ray.exceptions.RayActorError as exc:
+                deaths[w] += 1
+                if deaths[w] > max_restarts:
+                    raise WorkerError(
+                        f"{spec.log_path}: worker {w}'s Ray actor died {deaths[w]} times "
+                        f"({type(exc).__name__}); the log holds every trial it finished: "
+                        "run again with --resume"
+                    ) from None
+                ray.kill(actors.pop(w))
+                start(w)  # a fresh robot continues the chain, as a resume would
+                continue
+            except ray.exceptions.RayTaskError as exc:
+                raise _task_error(ray, exc, w) from None
+            chains[w].add(facts)
+            yield blob
+    finally:
+        for actor in actors.values():
+            ray.kill(actor)
 
 
 class RayBackend:
-    """The chains as Ray actors, one CPU each, on the cluster at `address` ("auto": the one
-    running here, `ray start`; "ray://host:port" too), or, without an address, on a Ray
-    instance started here with as many CPUs as the run has workers. A process already
-    connected to Ray (ray.init) keeps its connection. The instance it starts lives until
-    `close`, so the runs of one command share it."""
+    """Each run as a Ray task and its chains as Ray actors, one CPU each, on the cluster at
+    `address` ("auto": the one running here, `ray start`; "ray://host:port" too), or, without
+    an address, on a Ray instance started here with as many CPUs as the run has workers. A
+    process already connected to Ray (ray.init) keeps its connection. The instance it starts
+    lives until `close`, so the runs of one command share it."""
 
     name = "ray"
 
@@ -100,54 +183,55 @@ class RayBackend:
         self.startup_s += time.perf_counter() - t0
         return ray
 
-    def run_chains(self, spec: ChainSpec, chains: list[ChainState], emit: Emit) -> None:
-        ray = self.connect(spec.workers)
-        env = {"env_vars": dict(SINGLE_THREADED)}  # as every backend computes (threads.py)
-        remote = ray.remote(num_cpus=1, max_restarts=0, runtime_env=env)(ChainActor)
-        density = None if spec.density_path is None else ray.put(spec.density_path.read_bytes())
-        actors, pending, deaths = {}, {}, Counter()
+    def parallel_runs(self, workers: int) -> int:
+        """How many runs of `workers` chains to keep in flight at once: as many as the
+        cluster's CPUs hold, and one more to take the CPUs of a run's chains as they finish."""
+        ray = self.connect(workers)
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        return max(1, cpus // max(1, workers)) + 1
 
-        def start(w: int) -> None:
-            actors[w] = remote.remote(spec, w, ChainState(**vars(chains[w])), density)
-            pending[actors[w].next_trial.remote()] = w
-
-        for w, st in enumerate(chains):
-            if not chain_done(spec, w, st):
-                start(w)
+    def call(self, fn: Callable, *args, name: str | None = None):
+        """fn(*args) as a Ray task of one CPU (a module-level function; what it returns must
+        not name files: the task may run on another node); its result."""
+        ray = self.connect(1)
+        task = ray.remote(num_cpus=1, max_retries=0, runtime_env=RUNTIME_ENV)(fn)
         try:
-            while pending:
-                [ref], _ = ray.wait(list(pending), num_returns=1)
-                w = pending.pop(ref)
-                try:
+            return ray.get(task.options(name=name or fn.__name__).remote(*args))
+        except ray.exceptions.RayTaskError as exc:
+            raise _task_error(ray, exc) from None
+
+    def run_chains(self, spec: ChainSpec, chains: list[ChainState], emit: Emit) -> None:
+        """The run as one Ray task (`stream_run`) whose trials come back here to `emit`."""
+        ray = self.connect(spec.workers)
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+        here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=True)
+        task = ray.remote(num_cpus=0, max_retries=0, runtime_env=RUNTIME_ENV)(stream_run)
+        task = task.options(name=f"graspexp run {spec.object} {spec.mode} seed {spec.seed}",
+                            scheduling_strategy=here)  # fmt: skip
+        density = [] if spec.density_path is None else [ray.put(spec.density_path.read_bytes())]
+        deaths = 0
+        while True:
+            stream = task.remote(spec, chains, density, MAX_RESTARTS)
+            try:
+                for ref in stream:
                     tlog, record = pickle.loads(ray.get(ref))
-                except ray.exceptions.RayActorError as exc:
-                    deaths[w] += 1
-                    if deaths[w] > MAX_RESTARTS:
-                        raise WorkerError(
-                            f"{spec.log_path}: worker {w}'s Ray actor died {deaths[w]} times "
-                            f"({type(exc).__name__}); the log holds every trial it finished: "
-                            "run again with --resume"
-                        ) from None
-                    ray.kill(actors.pop(w))
-                    start(w)  # a fresh robot continues the chain, as a resume would
-                    continue
-                except ray.exceptions.RayTaskError as exc:
-                    cause = exc.cause
-                    if isinstance(cause, GraspexpError):
-                        what = f"{type(cause).__name__}: {cause}"
-                        raise GraspexpError(f"worker {w}: {what}") from None
-                    raise RuntimeError(f"worker {w} failed:\n{exc}") from None
-                emit(tlog, record)
-                chains[w].add(record)
-                if chain_done(spec, w, chains[w]):
-                    actor = actors.pop(w)
-                    actor.close.remote()  # then the actor exits, once its calls have run
-                    actor.__ray_terminate__.remote()
-                else:
-                    pending[actors[w].next_trial.remote()] = w
-        finally:
-            for actor in actors.values():
-                ray.kill(actor)
+                    emit(tlog, record)
+                    chains[record.worker].add(record)
+                return
+            except ray.exceptions.RayTaskError as exc:
+                raise _task_error(ray, exc) from None
+            except ray.exceptions.RayError as exc:  # the task's process or node died
+                deaths += 1
+                if deaths > MAX_RESTARTS:
+                    raise WorkerError(
+                        f"{spec.log_path}: the run's Ray task died {deaths} times "
+                        f"({type(exc).__name__}); the log holds every trial that came: run "
+                        "again with --resume"
+                    ) from None
+            finally:
+                if not stream.is_finished():
+                    ray.cancel(stream, force=True)  # its actors die with it
 
     def close(self) -> None:
         """Shut down the Ray instance this backend started or connected to."""

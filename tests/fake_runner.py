@@ -21,16 +21,19 @@ REASONS = {"s": "success", "e_r": "void_grasp", "e_p": "planner_collision_floor"
 
 class FakeRunner:
     def __init__(self, worker: int, delay: float, die: tuple[int, int] | None = None,
-                 kill_seed: int | None = None, marker: Path | None = None):  # fmt: skip
+                 kill_seed: int | None = None, marker: Path | None = None,
+                 die_after_s: float = 0.0):  # fmt: skip
         self.worker = worker
         self.delay = delay
-        self.die = die  # (worker, k): that worker's process exits at once at its k-th trial
+        self.die = die  # (worker, k): that worker's process exits at its k-th trial
+        self.die_after_s = die_after_s  # that many seconds into the trial
         self.kill_seed = kill_seed  # the trial at which the process kills itself, once
         self.marker = marker  # the file that says it did
         self.k = 0
 
     def run(self, tlog, seed):
         if self.die == (self.worker, self.k):
+            time.sleep(self.die_after_s)
             os._exit(3)  # as a kill -9 or the out-of-memory killer would: not a word
         if seed == self.kill_seed and not self.marker.exists():
             self.marker.write_text(f"{os.getpid()}\n")
@@ -74,14 +77,18 @@ class Killer:
 
 @dataclass(frozen=True)
 class Dier:
-    """A runner factory whose worker `worker`'s process exits at once (a word to nobody) at
-    its runner's trial `k`, every time: a restarted robot dies there again."""
+    """A runner factory whose worker `worker`'s process exits (a word to nobody) `after_s`
+    seconds into its runner's trial `k`, every time: a restarted robot dies there again.
+    Mid-trial, as a kill comes: a Ray actor streams a finished trial asynchronously, so one
+    that dies in the instant after finishing a trial may take that trial with it too (run
+    again by the fresh actor: the log is the same, tests/test_ray_backend.py)."""
 
     worker: int
     k: int
+    after_s: float = 0.05
 
     def __call__(self, spec, worker):
-        return FakeRunner(worker, 0.0, die=(self.worker, self.k))
+        return FakeRunner(worker, 0.0, die=(self.worker, self.k), die_after_s=self.after_s)
 
 
 @dataclass(frozen=True)
