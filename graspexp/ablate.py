@@ -31,7 +31,7 @@ from graspexp.figures import ROW_COLOURS, save_png
 from graspexp.findings import num, wilson
 from graspexp.log import read_trials
 from graspexp.report import Counts
-from graspexp.reproduce import reproduce
+from graspexp.reproduce import Job, reproduce_all
 
 __all__ = ["SETTINGS", "Setting", "ablate", "write_ablation"]
 
@@ -79,16 +79,12 @@ def ablate(
     then write the comparison; the path of ablation.md. `resume` continues a killed ablation
     (finished runs are kept); the other arguments are reproduce's (one backend for all)."""
     out = Path(out)
-    say = log or (lambda line: None)
-    with experiment.open_backend(backend, address) as chosen:
-        for setting in settings:
-            say(f"== {setting.name}: {setting.doc}")
-            reproduce(
-                out / setting.name, objects=[obj], workers=workers, seed=seed, quick=quick,
-                resume=resume, config=config, progress=progress, runner=runner,
-                command=command, log=log, rows=ROWS, overrides=setting.overrides,
-                backend=chosen,
-            )  # fmt: skip
+    kwargs = dict(objects=[obj], workers=workers, seed=seed, quick=quick, resume=resume,
+                  config=config, progress=progress, runner=runner, command=command,
+                  rows=ROWS)  # fmt: skip
+    jobs = [Job(out / st.name, {**kwargs, "overrides": st.overrides},
+                f"== {st.name}: {st.doc}", f"{st.name}: ") for st in settings]  # fmt: skip
+    reproduce_all(jobs, backend=backend, address=address, log=log)
     return write_ablation(out, obj, settings)
 
 

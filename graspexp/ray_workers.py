@@ -94,14 +94,24 @@ class ChainActor:
             self.copies = None
 
 
+class RemoteError(RuntimeError):
+    """A robot or task that failed on the cluster (not the user's doing): its first line says
+    which and what, the rest is the remote traceback."""
+
+
 def _task_error(ray, exc, w: int | None = None) -> Exception:
-    """The exception a failed Ray call stands for: a GraspexpError stays one (one line, the
-    worker named), anything else is a RuntimeError with the remote traceback."""
+    """The exception a failed Ray call stands for. Of worker `w`'s actor: a GraspexpError
+    stays one (one line, the worker named), anything else is a RemoteError. Of a task (w
+    None): what the task raised when it was one of those, else a RemoteError."""
     cause = exc.cause if isinstance(exc, ray.exceptions.RayTaskError) else exc
-    who = "" if w is None else f"worker {w}: "
-    if isinstance(cause, GraspexpError):
-        return cause if w is None else GraspexpError(f"{who}{type(cause).__name__}: {cause}")
-    return RuntimeError(f"{who or 'run task '}failed:\n{exc}")
+    what = f"{type(cause).__name__}: {cause}"
+    if w is not None:
+        if isinstance(cause, GraspexpError):
+            return GraspexpError(f"worker {w}: {what}")
+        return RemoteError(f"worker {w}: {what}\n{exc}")
+    if isinstance(cause, (GraspexpError, RemoteError)):
+        return cause
+    return RemoteError(f"{what}\n{exc}")
 
 
 def stream_run(

@@ -12,19 +12,31 @@ Runs go to `<out>/<object>/{initial,empirical,best_achievable}/` (log and summar
 densities to `<out>/<object>/densities/`. `<out>/reproduce.json` records the protocol (profile,
 quotas, seeds, command) and each session's measured wall times. It then writes the report
 (report_md.write_report), which compares the runs with the paper's claims.
+
+Which runs wait for which: an object's learning run (2, 3) needs its initial density (1); its
+empirical and best-achievable evaluations (4, 5) need the empirical density that learning
+writes, and nothing of each other; different objects and different seeds share nothing. The
+local backend runs the steps one after another, as listed. A backend that takes several runs
+at once (Ray: `parallel_runs`) gets every step as soon as what it needs has finished
+(run_graph.py), the initial densities as tasks of their own (`call`), and `reproduce_all` does
+so across the reproductions of a sweep or an ablation; each run's log and summary are the
+same files either way, written here from the trials that come back.
 """
 
 from __future__ import annotations
 
 import json
+import tempfile
+import threading
 import time
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
-from graspexp import experiment
+from graspexp import experiment, run_graph
 from graspexp.config import CONFIG_DIR, REPRODUCE_CONFIG, Profile, RowQuotas, load_reproduce
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.findings import num
@@ -77,27 +89,39 @@ def _summary_line(summary: Mapping) -> str:
 
 
 class _Session:
-    """One `reproduce` call: what its runs are given, and its record in the manifest
-    (rewritten after every step, so that a killed session leaves its steps behind)."""
+    """One reproduction: what its runs are given, and its record in the manifest (rewritten
+    after every step, so that a killed session leaves its steps behind). Its steps may run in
+    threads of their own (run_graph.py): the manifest and the lines said are behind a lock."""
 
-    def __init__(self, manifest_path: Path, manifest: dict, record: dict, seed: int,
-                 run_kwargs: dict, say: Callable[[str], None]) -> None:  # fmt: skip
-        self.manifest_path = manifest_path
+    def __init__(self, out: Path, manifest: dict, record: dict, seed: int, run_kwargs: dict,
+                 say: Callable[[str], None], objs: list[str], profile: Profile,
+                 rows: list[str], prefix: str = "") -> None:  # fmt: skip
+        self.out = out
+        self.manifest_path = out / MANIFEST
         self.manifest = manifest
         self.record = record
         self.seed = seed
         self.run_kwargs = run_kwargs
-        self.say = say
+        self.objs, self.profile, self.rows = objs, profile, rows
+        self.prefix = prefix  # before each line said while sessions' steps run together
+        self.concurrent = False
+        self._say = say
+        self.lock = threading.Lock()
         self.t0 = time.perf_counter()
+
+    def say(self, line: str) -> None:
+        with self.lock:
+            self._say(f"{self.prefix}{line}" if self.concurrent else line)
 
     def step(self, obj: str, name: str, t0: float, skipped: bool = False) -> None:
         """Record one step (its wall time since t0, none when skipped) and the session's."""
         wall = 0.0 if skipped else time.perf_counter() - t0
-        self.record["steps"].append(
-            {"object": obj, "step": name, "skipped": skipped, "wall_s": wall}
-        )
-        self.record["wall_s"] = time.perf_counter() - self.t0
-        _write_json(self.manifest_path, self.manifest)
+        with self.lock:
+            self.record["steps"].append(
+                {"object": obj, "step": name, "skipped": skipped, "wall_s": wall}
+            )
+            self.record["wall_s"] = time.perf_counter() - self.t0
+            _write_json(self.manifest_path, self.manifest)
 
 
 def reproduce(
@@ -127,8 +151,79 @@ def reproduce(
     of MODES to run, in their order (`graspexp ablate` runs the first two); `overrides`:
     --set KEY=VALUE for every run, after the profile's (e.g. platform.profile=ideal).
     `backend`, `address`: where the runs' chains run (experiment.make_backend), one backend
-    (one Ray instance or connection) for all of them.
+    (one Ray instance or connection) for all of them. A run that fails on a backend that runs
+    several at once is reported in one line while the others go on; then GraspexpError, and
+    no report until --resume has finished them.
     """
+    kwargs = dict(objects=objects, workers=workers, seed=seed, quick=quick, resume=resume,
+                  config=config, progress=progress, runner=runner, command=command, log=log,
+                  rows=rows, overrides=overrides)  # fmt: skip
+    with experiment.open_backend(backend, address) as chosen:
+        session = _prepare(Path(out), chosen, **kwargs)
+        _run_sessions([session], chosen)
+    session.say("report")
+    return write_report(session.out)
+
+
+class Job(NamedTuple):
+    """One reproduction of several (reproduce_all): its folder, reproduce's keywords, the
+    line said before it when reproductions run one after another, and the prefix of its lines
+    when they run together."""
+
+    out: Path
+    kwargs: dict
+    heading: str
+    prefix: str
+
+
+def reproduce_all(
+    jobs: Sequence[Job],
+    *,
+    backend: str | experiment.Backend = "local",
+    address: str | None = None,
+    log: Callable[[str], None] | None = None,
+) -> list[Path]:
+    """Several reproductions (a sweep's seeds, an ablation's settings) on one backend; their
+    reports' paths. The local backend runs them one after another (`reproduce` each); one that
+    takes several runs at once gets every run of every reproduction as soon as what it needs
+    has finished. A failed run is reported in one line, the others go on, and then
+    GraspexpError (no report is written while a run of its reproduction is unfinished)."""
+    say = log or (lambda line: None)
+    with experiment.open_backend(backend, address) as chosen:
+        if _slots(chosen) <= 1:
+            paths = []
+            for job in jobs:
+                say(job.heading)
+                paths.append(reproduce(job.out, backend=chosen, log=log, **job.kwargs))
+            return paths
+        sessions = [_prepare(Path(job.out), chosen, **{"log": log, **job.kwargs}, prefix=job.prefix)
+                    for job in jobs]  # fmt: skip
+        _run_sessions(sessions, chosen)
+    for session in sessions:
+        session.say("report")
+    return [write_report(session.out) for session in sessions]
+
+
+def _prepare(
+    out: Path,
+    backend: experiment.Backend,
+    *,
+    objects: Sequence[str] | None = None,
+    workers: int | None = None,
+    seed: int | None = None,
+    quick: bool = False,
+    resume: bool = False,
+    config: str | Path | None = None,
+    progress: bool | None = None,
+    runner: Callable[[experiment.RunSpec, int], experiment.TrialRunner] | None = None,
+    command: str | None = None,
+    log=None,
+    rows: Sequence[str] = MODES,
+    overrides: Sequence[str] = (),
+    prefix: str = "",
+) -> _Session:
+    """Check reproduce's arguments and open (or continue) the folder's manifest: the session
+    whose steps `_run_sessions` runs."""
     cfg, exp_path = load_reproduce(config)
     profile_name = "quick" if quick else "full"
     profile = cfg.profiles[profile_name]
@@ -139,7 +234,6 @@ def reproduce(
     rows = [m for m in MODES if m in rows]
     seed = cfg.seed if seed is None else int(seed)
     workers = cfg.workers if workers is None else int(workers)
-    out = Path(out)
     all_overrides = [*profile.overrides, *overrides]
     manifest = _open_manifest(out, profile_name, seed, resume, all_overrides)
     manifest["config"] = str(
@@ -156,20 +250,78 @@ def reproduce(
     for obj in objs:
         manifest["quotas"][obj] = profile.quotas[obj].model_dump()
         manifest["seeds"][obj] = {row: row_seed(seed, obj, row) for row in MODES}
-    with experiment.open_backend(backend, address) as chosen:
-        record = {"command": command, "workers": workers, "backend": chosen.name,
-                  "objects": objs, "steps": [], "wall_s": 0.0}  # fmt: skip
-        manifest["sessions"].append(record)
-        out.mkdir(parents=True, exist_ok=True)
-        _write_json(out / MANIFEST, manifest)
-        run_kwargs = dict(config=exp_path, workers=workers, resume=resume, progress=progress,
-                          overrides=all_overrides, runner=runner, backend=chosen)  # fmt: skip
-        session = _Session(out / MANIFEST, manifest, record, seed, run_kwargs,
-                           log or (lambda line: None))  # fmt: skip
-        for obj in objs:
-            _run_object(obj, out / obj, profile, session, rows)
-    session.say("report")
-    return write_report(out)
+    record = {"command": command, "workers": workers, "backend": backend.name,
+              "objects": objs, "steps": [], "wall_s": 0.0}  # fmt: skip
+    manifest["sessions"].append(record)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / MANIFEST, manifest)
+    run_kwargs = dict(config=exp_path, workers=workers, resume=resume, progress=progress,
+                      overrides=all_overrides, runner=runner, backend=backend)  # fmt: skip
+    return _Session(out, manifest, record, seed, run_kwargs, log or (lambda line: None),
+                    objs, profile, rows, prefix)  # fmt: skip
+
+
+def _slots(backend: experiment.Backend, sessions: Sequence[_Session] = ()) -> int:
+    """How many runs the backend takes at once (1: one after another, the local backend),
+    for runs of as many workers as the sessions' largest (none given: 1)."""
+    parallel = getattr(backend, "parallel_runs", None)
+    if parallel is None:
+        return 1
+    return parallel(max((s.run_kwargs["workers"] for s in sessions), default=1))
+
+
+def _run_sessions(sessions: Sequence[_Session], backend: experiment.Backend) -> None:
+    """Every session's steps: one after another (_run_object), or, on a backend that takes
+    several runs at once, as a graph (module docstring); GraspexpError when any failed."""
+    slots = _slots(backend, sessions)
+    if slots <= 1:
+        for session in sessions:
+            for obj in session.objs:
+                _run_object(obj, session.out / obj, session.profile, session, session.rows)
+        return
+    steps: list[run_graph.Step] = []
+    stages: list[list[tuple[run_graph.Step, list[str]]]] = [[], [], []]
+    for session in sessions:
+        session.concurrent = True
+        session.run_kwargs["progress"] = False  # one bar per run would overwrite the others
+        for obj in session.objs:
+            root, at = session.out / obj, f"{session.prefix}{obj}"
+            stages[0].append((run_graph.Step(
+                f"{at} initial density",
+                lambda o=obj, r=root, s=session: _initial_density(o, r, s, backend.call),
+            ), []))  # fmt: skip
+            for row in session.rows:
+                step = run_graph.Step(
+                    f"{at} {row}",
+                    lambda o=obj, r=root, w=row, s=session: _run_row(
+                        o, r, w, s.profile.quotas[o], s
+                    ),
+                )
+                need = [f"{at} initial density"] if row == "initial" else [f"{at} initial"]
+                stages[1 if row == "initial" else 2].append((step, need))
+    index: dict[str, int] = {}
+    for stage in stages:  # earlier stages first: among ready steps, the longest paths start
+        for step, need in stage:
+            index[step.label] = len(steps)
+            steps.append(run_graph.Step(step.label, step.run, tuple(index[n] for n in need)))
+    say = sessions[0].say if len(sessions) == 1 else _shared_say(sessions)
+    failed = run_graph.run_steps(steps, slots, say)
+    if failed:
+        raise GraspexpError(
+            f"{len(failed)} of {len(steps)} steps failed ({'; '.join(failed)}), the others "
+            "finished: run the same command with --resume to continue"
+        )
+
+
+def _shared_say(sessions: Sequence[_Session]) -> Callable[[str], None]:
+    """The lines of the sessions' graph (not of one session): said without a prefix."""
+    lock, say = threading.Lock(), sessions[0]._say
+
+    def said(line: str) -> None:
+        with lock:
+            say(line)
+
+    return said
 
 
 def _check_objects(objs: Sequence[str], profile: Profile, profile_name: str) -> None:
@@ -214,6 +366,23 @@ def _run_object(
     obj: str, root: Path, profile: Profile, session: _Session, rows: Sequence[str] = MODES
 ) -> None:
     """One object's protocol in `root`: its initial density, then each of `rows` in turn."""
+    _initial_density(obj, root, session)
+    for row in rows:
+        _run_row(obj, root, row, profile.quotas[obj], session)
+
+
+def initial_density_file(obj: str, config) -> bytes:
+    """The object's initial density (experiment.ensure_initial_density) built here, as the
+    bytes of its .npz file: what a task on another node sends back."""
+    with tempfile.TemporaryDirectory(prefix="graspexp-initial-") as tmp:
+        path = Path(tmp) / "initial.npz"
+        experiment.ensure_initial_density(obj, path, config)
+        return path.read_bytes()
+
+
+def _initial_density(obj: str, root: Path, session: _Session, call: Callable | None = None) -> None:
+    """The object's visual model and initial density in `root` unless it is there: built in
+    this process, or (`call`: the backend's, e.g. a Ray task) elsewhere and written here."""
     t0 = time.perf_counter()
     initial_path = experiment.density_path(root, "initial")
     skipped = initial_path.is_file()
@@ -221,12 +390,17 @@ def _run_object(
         session.say(f"{obj}: visual model and initial density")
         kw = session.run_kwargs
         *_, run_config = experiment._setup(
-            obj, kw["config"], profile.overrides, session.seed, kw["workers"]
+            obj, kw["config"], session.profile.overrides, session.seed, kw["workers"]
         )
-        experiment.ensure_initial_density(obj, initial_path, run_config)
+        if call is None:
+            experiment.ensure_initial_density(obj, initial_path, run_config)
+        else:
+            data = call(initial_density_file, obj, run_config, name=f"graspexp {obj} h")
+            initial_path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = initial_path.with_suffix(".npz.tmp")
+            tmp.write_bytes(data)
+            tmp.replace(initial_path)
     session.step(obj, "initial_density", t0, skipped)
-    for row in rows:
-        _run_row(obj, root, row, profile.quotas[obj], session)
 
 
 def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Session) -> None:
@@ -253,7 +427,8 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
         except GraspexpError:
             if _successes(root / row) != 0:
                 raise
-            session.say(_summary_line(_read_summary(root / row)))
+            line = _summary_line(_read_summary(root / row))
+            session.say(f"{obj} {row} done:{line[1:]}" if session.concurrent else line)
             session.say(f"{obj}: no success, so no empirical density: its other rows are not run")
             session.step(obj, row, t0)
             return
@@ -263,5 +438,6 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
         summary = experiment.evaluate(
             obj, best_achievable=True, out=root, seed=s, trials=quota, **common
         )
-    session.say(_summary_line(summary))
+    line = _summary_line(summary)
+    session.say(f"{obj} {row} done:{line[1:]}" if session.concurrent else line)
     session.step(obj, row, t0)

@@ -22,7 +22,7 @@ from graspexp.errors import GraspexpError
 from graspexp.findings import num
 from graspexp.records import MODES
 from graspexp.report import Counts
-from graspexp.reproduce import reproduce
+from graspexp.reproduce import Job, reproduce_all
 from graspexp.run_data import collect
 
 __all__ = ["seed_dirs", "spread", "sweep", "write_sweep"]
@@ -45,15 +45,14 @@ def sweep(
     **kwargs,
 ) -> Path:
     """Run the protocol (graspexp.reproduce, with `kwargs`) once per seed into `out`, then
-    write the spread; the path of sweep.md."""
+    write the spread; the path of sweep.md. On the local backend the seeds run one after
+    another; on Ray every seed's runs go to the cluster together (reproduce.reproduce_all)."""
     seeds = list(dict.fromkeys(int(s) for s in seeds))
     if len(seeds) < 2:
         raise GraspexpError(f"--seeds: a sweep needs at least 2 seeds, got {len(seeds)}")
-    say = log or (lambda line: None)
-    with experiment.open_backend(backend, address) as chosen:
-        for s, folder in seed_dirs(Path(out), seeds).items():
-            say(f"== seed {s}")
-            reproduce(folder, seed=s, backend=chosen, log=log, **kwargs)
+    jobs = [Job(folder, {**kwargs, "seed": s}, f"== seed {s}", f"seed {s}: ")
+            for s, folder in seed_dirs(Path(out), seeds).items()]  # fmt: skip
+    reproduce_all(jobs, backend=backend, address=address, log=log)
     return write_sweep(out, seeds)
 
 

@@ -97,3 +97,44 @@ class Refuser:
 
     def __call__(self, spec, worker):
         raise ConfigError("no such thing")
+
+
+def _stand_in(spec, worker):
+    from tests.test_reproduce import make_fake  # the protocol's stand-in robot
+
+    return make_fake(spec, worker)
+
+
+@dataclass(frozen=True)
+class Rendezvous:
+    """A runner factory (test_reproduce's stand-in robot) whose runs of `modes` each wait, as
+    their first robot is built, until a robot of every one of them has been built (files in
+    `folder`): runs that are not in flight together fail (RuntimeError after `timeout_s`)."""
+
+    folder: Path
+    modes: tuple[str, ...]
+    timeout_s: float
+
+    def __call__(self, spec, worker):
+        if spec.mode in self.modes:
+            (Path(self.folder) / f"{spec.mode}.{worker}").touch()
+            t0 = time.monotonic()
+            while not all(any(Path(self.folder).glob(f"{m}.*")) for m in self.modes):
+                if time.monotonic() - t0 > self.timeout_s:
+                    raise RuntimeError(f"rendezvous: {spec.mode} waited {self.timeout_s} s")
+                time.sleep(0.02)
+        return _stand_in(spec, worker)
+
+
+@dataclass(frozen=True)
+class FailIn:
+    """A runner factory that fails (RuntimeError, not the user's doing) to build the robots of
+    one object's row; test_reproduce's stand-in robot elsewhere."""
+
+    object: str
+    mode: str
+
+    def __call__(self, spec, worker):
+        if (spec.object, spec.mode) == (self.object, self.mode):
+            raise RuntimeError("robot on fire")
+        return _stand_in(spec, worker)

@@ -1,6 +1,7 @@
 """The Ray backend on a real local Ray instance (no mock): the local backend's trials, message
 for message, and an actor killed mid-run (SIGKILL) loses at most the trial in flight."""
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -149,3 +150,119 @@ def test_a_sweep_runs_every_seed_on_the_cluster(cluster, tmp_path):
             log = Path(f"seed_{s}") / "pan" / row / "trials.mcap"
             assert_same_trials(logs["local"] / log, logs["ray"] / log)
     assert (logs["ray"] / "sweep.json").read_text() == (logs["local"] / "sweep.json").read_text()
+
+
+# --------------------------------------------------------------------------- runs as tasks
+
+OBJECTS = ("pan", "basket")
+
+
+def _reproduce(out, cfg, runner, backend, **kw):
+    from graspexp.reproduce import reproduce
+    from tests.test_reproduce import _initial
+
+    for obj in OBJECTS:
+        if not experiment.density_path(out / obj, "initial").is_file():
+            _initial(experiment.density_path(out / obj, "initial"))
+    return reproduce(out, config=cfg, quick=True, progress=False, runner=runner, workers=1,
+                     backend=backend, **kw)  # fmt: skip
+
+
+def _same_runs(a: Path, b: Path) -> None:
+    for obj in OBJECTS:
+        for row in ("initial", "empirical", "best_achievable"):
+            assert_same_trials(a / obj / row / "trials.mcap", b / obj / row / "trials.mcap")
+        one, other = (GraspDensity.load(experiment.density_path(d / obj, "empirical"))
+                      for d in (a, b))  # fmt: skip
+        np.testing.assert_array_equal(one.weights, other.weights)
+
+
+def test_a_ray_reproduction_gives_every_run_the_local_trials(cluster, tmp_path):
+    """Two objects' protocols, their runs as Ray tasks (several at once on two CPUs): each
+    run's log holds the local backend's trials and its summary the same counts."""
+    from tests.test_reproduce import _quick_config, make_fake
+
+    cfg = _quick_config(tmp_path, OBJECTS)
+    _reproduce(tmp_path / "local", cfg, make_fake, "local")
+    lines = []
+    report = _reproduce(tmp_path / "ray", cfg, make_fake, ray_workers.RayBackend(),
+                        log=lines.append)  # fmt: skip
+    assert report.is_file()
+    _same_runs(tmp_path / "local", tmp_path / "ray")
+    for obj in OBJECTS:
+        for row in ("initial", "empirical", "best_achievable"):
+            a, b = (json.loads((d / obj / row / "summary.json").read_text())
+                    for d in (tmp_path / "local", tmp_path / "ray"))  # fmt: skip
+            assert {k: a[k] for k in ("s", "e_r", "e_p", "ignored", "trials")} == {
+                k: b[k] for k in ("s", "e_r", "e_p", "ignored", "trials")}  # fmt: skip
+            assert b["backend"] == "ray"
+    assert any(line.startswith("basket best_achievable done: s=") for line in lines)
+    assert lines[-2].endswith("[8 of 8 steps ended, 0 running, 0 waiting]")
+
+
+def test_independent_runs_are_in_flight_at_once(cluster, tmp_path):
+    """The pan's empirical and best-achievable runs each wait, at their first trial, for the
+    other's to have begun: on Ray they are tasks in flight together; the local backend, one
+    run after another, cannot meet the rendezvous."""
+    from tests.test_reproduce import _quick_config
+
+    cfg = _quick_config(tmp_path, ("pan",))
+    modes = ("empirical", "best_achievable")
+    (tmp_path / "meet_local").mkdir()
+    local = fake_runner.Rendezvous(tmp_path / "meet_local", modes, 1.0)
+    with pytest.raises(RuntimeError, match="rendezvous: empirical waited"):
+        _reproduce(tmp_path / "local", cfg, local, "local", objects=["pan"])
+    (tmp_path / "meet_ray").mkdir()
+    met = fake_runner.Rendezvous(tmp_path / "meet_ray", modes, 60.0)
+    _reproduce(tmp_path / "ray", cfg, met, ray_workers.RayBackend(), objects=["pan"])
+    assert sorted(p.name for p in (tmp_path / "meet_ray").iterdir()) == [
+        "best_achievable.0", "empirical.0"]  # fmt: skip
+
+
+def test_a_failing_run_is_one_line_the_others_finish_and_resume_completes(cluster, tmp_path):
+    """The basket's empirical run fails (its robot cannot be built): one line says so, every
+    other run finishes (the basket's best-achievable one too: it does not need the empirical
+    run), no report is written, and --resume runs what is left: the local backend's logs."""
+    from graspexp.reproduce import reproduce
+    from tests.test_reproduce import _quick_config, make_fake
+
+    cfg = _quick_config(tmp_path, OBJECTS)
+    out, lines = tmp_path / "ray", []
+    with pytest.raises(GraspexpError, match=r"^1 of 8 steps failed \(basket empirical\).*--resume"
+                       ) as info:  # fmt: skip
+        _reproduce(out, cfg, fake_runner.FailIn("basket", "empirical"),
+                   ray_workers.RayBackend(), log=lines.append)  # fmt: skip
+    assert "\n" not in str(info.value)
+    failed = [line for line in lines if "FAILED" in line]
+    assert len(failed) == 1 and failed[0].startswith("basket empirical: FAILED after ")
+    assert failed[0].endswith("RemoteError: worker 0: RuntimeError: robot on fire")
+    assert not (out / "report.md").exists()
+    assert not (out / "basket" / "empirical" / "summary.json").exists()
+    for obj, row in (("pan", "initial"), ("pan", "empirical"), ("pan", "best_achievable"),
+                     ("basket", "initial"), ("basket", "best_achievable")):  # fmt: skip
+        assert json.loads((out / obj / row / "summary.json").read_text())["quota_met"]
+    finished = {p: p.read_bytes() for p in out.glob("pan/*/trials.mcap")}
+    report = reproduce(out, config=cfg, quick=True, progress=False, runner=make_fake,
+                       workers=1, resume=True, backend=ray_workers.RayBackend())  # fmt: skip
+    assert report.is_file()
+    assert {p: p.read_bytes() for p in finished} == finished  # finished runs are kept
+    _reproduce(tmp_path / "local", cfg, make_fake, "local")
+    _same_runs(tmp_path / "local", out)
+
+
+def test_a_task_runs_elsewhere_and_a_user_error_stays_one(cluster):
+    backend = ray_workers.RayBackend()
+    assert backend.call(_pid) != os.getpid()
+    with pytest.raises(GraspexpError, match=r"^mesh: no such file$"):
+        backend.call(_refuse, "mesh: no such file")
+    assert backend.parallel_runs(1) == 3 and backend.parallel_runs(2) == 2
+
+
+def _pid():
+    return os.getpid()
+
+
+def _refuse(message):
+    from graspexp.errors import MeshError
+
+    raise MeshError(message)
