@@ -44,6 +44,11 @@ OBJECT_STORE_BYTES = 256 * 1024**2
 ACTOR_ENV = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
 #: Every task and actor computes as the local backend does (threads.py).
 RUNTIME_ENV = {"env_vars": dict(SINGLE_THREADED)}
+#: The priority of the workers of a Ray instance the backend starts: Ray's default (nice 15)
+#: gives the robots a fraction of a machine shared with other work, where the local backend's
+#: processes run at the user's priority (0). A cluster started with `ray start` keeps its own
+#: (`RAY_worker_niceness=0 ray start ...` sets it; README).
+WORKER_NICENESS = "0"
 
 
 def import_ray():
@@ -187,8 +192,14 @@ class RayBackend:
         if self.address:
             ray.init(address=self.address, **kw)
         else:
-            ray.init(num_cpus=num_cpus, object_store_memory=OBJECT_STORE_BYTES,
-                     include_dashboard=False, **kw)  # fmt: skip
+            old = os.environ.get("RAY_worker_niceness")
+            os.environ["RAY_worker_niceness"] = old or WORKER_NICENESS  # read by the raylet
+            try:
+                ray.init(num_cpus=num_cpus, object_store_memory=OBJECT_STORE_BYTES,
+                         include_dashboard=False, **kw)  # fmt: skip
+            finally:
+                if old is None:
+                    del os.environ["RAY_worker_niceness"]
         self.started = True
         self.startup_s += time.perf_counter() - t0
         return ray
