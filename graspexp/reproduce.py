@@ -190,7 +190,7 @@ def reproduce_all(
     GraspexpError (no report is written while a run of its reproduction is unfinished)."""
     say = log or (lambda line: None)
     with experiment.open_backend(backend, address) as chosen:
-        if _slots(chosen) <= 1:
+        if not hasattr(chosen, "parallel_runs"):  # asked once the workers are known
             paths = []
             for job in jobs:
                 say(job.heading)
@@ -261,13 +261,14 @@ def _prepare(
                     objs, profile, rows, prefix)  # fmt: skip
 
 
-def _slots(backend: experiment.Backend, sessions: Sequence[_Session] = ()) -> int:
+def _slots(backend: experiment.Backend, sessions: Sequence[_Session]) -> int:
     """How many runs the backend takes at once (1: one after another, the local backend),
-    for runs of as many workers as the sessions' largest (none given: 1)."""
+    for runs of as many workers as the sessions' largest (a Ray instance that the backend
+    starts has as many CPUs)."""
     parallel = getattr(backend, "parallel_runs", None)
     if parallel is None:
         return 1
-    return parallel(max((s.run_kwargs["workers"] for s in sessions), default=1))
+    return parallel(max(s.run_kwargs["workers"] for s in sessions))
 
 
 def _run_sessions(sessions: Sequence[_Session], backend: experiment.Backend) -> None:
