@@ -92,6 +92,16 @@ class Dier:
 
 
 @dataclass(frozen=True)
+class Slow:
+    """A runner factory whose trials each take `delay` seconds (wherever the robot runs)."""
+
+    delay: float
+
+    def __call__(self, spec, worker):
+        return FakeRunner(worker, self.delay)
+
+
+@dataclass(frozen=True)
 class Refuser:
     """A runner factory that refuses to build a robot, as a bad user config would."""
 

@@ -4,6 +4,7 @@ for message, and an actor killed mid-run (SIGKILL) loses at most the trial in fl
 import json
 import os
 import shutil
+import time
 from pathlib import Path
 
 import fake_runner
@@ -266,3 +267,41 @@ def _refuse(message):
     from graspexp.errors import MeshError
 
     raise MeshError(message)
+
+
+def _pids_titled(title: str) -> list[int]:
+    """The processes whose command line is `title` (Ray names a worker by its task's name)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and (d / "cmdline").read_bytes().split(b"\0")[0] == title.encode():
+                found.append(int(d.name))
+        except OSError:
+            continue
+    return found
+
+
+def test_a_killed_run_task_is_started_again_from_the_log(cluster, tmp_path):
+    """The run's own task is killed (SIGKILL) mid-run, its actors with it: the driver starts
+    it again from the chains as it logged them, and the log is the local backend's."""
+    import signal
+    import threading
+
+    slow = fake_runner.Slow(0.05)
+    local = spec(tmp_path / "local", seed=4242, successes=30, runner=slow)
+    remote = spec(tmp_path / "ray", seed=4242, successes=30, runner=slow)
+    experiment.run(local, progress=False)
+    done = {}
+    t = threading.Thread(target=lambda: done.update(
+        experiment.run(remote, progress=False, backend=ray_workers.RayBackend())))  # fmt: skip
+    t.start()
+    title, killed, t0 = "ray::graspexp run pan initial seed 4242", [], time.monotonic()
+    while not killed and t.is_alive() and time.monotonic() - t0 < 120:
+        pids = _pids_titled(title)
+        if pids and remote.log_path.exists() and len(read_trials(remote.log_path)) >= 4:
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+        time.sleep(0.05)
+    t.join(timeout=300)
+    assert killed and done["s"] == 30
+    assert_same_trials(local.log_path, remote.log_path)
