@@ -21,16 +21,19 @@ REASONS = {"s": "success", "e_r": "void_grasp", "e_p": "planner_collision_floor"
 
 class FakeRunner:
     def __init__(self, worker: int, delay: float, die: tuple[int, int] | None = None,
-                 kill_seed: int | None = None, marker: Path | None = None):  # fmt: skip
+                 kill_seed: int | None = None, marker: Path | None = None,
+                 die_after_s: float = 0.0):  # fmt: skip
         self.worker = worker
         self.delay = delay
-        self.die = die  # (worker, k): that worker's process exits at once at its k-th trial
+        self.die = die  # (worker, k): that worker's process exits at its k-th trial
+        self.die_after_s = die_after_s  # that many seconds into the trial
         self.kill_seed = kill_seed  # the trial at which the process kills itself, once
         self.marker = marker  # the file that says it did
         self.k = 0
 
     def run(self, tlog, seed):
         if self.die == (self.worker, self.k):
+            time.sleep(self.die_after_s)
             os._exit(3)  # as a kill -9 or the out-of-memory killer would: not a word
         if seed == self.kill_seed and not self.marker.exists():
             self.marker.write_text(f"{os.getpid()}\n")
@@ -74,14 +77,28 @@ class Killer:
 
 @dataclass(frozen=True)
 class Dier:
-    """A runner factory whose worker `worker`'s process exits at once (a word to nobody) at
-    its runner's trial `k`, every time: a restarted robot dies there again."""
+    """A runner factory whose worker `worker`'s process exits (a word to nobody) `after_s`
+    seconds into its runner's trial `k`, every time: a restarted robot dies there again.
+    Mid-trial, as a kill comes: a Ray actor streams a finished trial asynchronously, so one
+    that dies in the instant after finishing a trial may take that trial with it too (run
+    again by the fresh actor: the log is the same, tests/test_ray_backend.py)."""
 
     worker: int
     k: int
+    after_s: float = 0.05
 
     def __call__(self, spec, worker):
-        return FakeRunner(worker, 0.0, die=(self.worker, self.k))
+        return FakeRunner(worker, 0.0, die=(self.worker, self.k), die_after_s=self.after_s)
+
+
+@dataclass(frozen=True)
+class Slow:
+    """A runner factory whose trials each take `delay` seconds (wherever the robot runs)."""
+
+    delay: float
+
+    def __call__(self, spec, worker):
+        return FakeRunner(worker, self.delay)
 
 
 @dataclass(frozen=True)
@@ -90,3 +107,44 @@ class Refuser:
 
     def __call__(self, spec, worker):
         raise ConfigError("no such thing")
+
+
+def _stand_in(spec, worker):
+    from tests.test_reproduce import make_fake  # the protocol's stand-in robot
+
+    return make_fake(spec, worker)
+
+
+@dataclass(frozen=True)
+class Rendezvous:
+    """A runner factory (test_reproduce's stand-in robot) whose runs of `modes` each wait, as
+    their first robot is built, until a robot of every one of them has been built (files in
+    `folder`): runs that are not in flight together fail (RuntimeError after `timeout_s`)."""
+
+    folder: Path
+    modes: tuple[str, ...]
+    timeout_s: float
+
+    def __call__(self, spec, worker):
+        if spec.mode in self.modes:
+            (Path(self.folder) / f"{spec.mode}.{worker}").touch()
+            t0 = time.monotonic()
+            while not all(any(Path(self.folder).glob(f"{m}.*")) for m in self.modes):
+                if time.monotonic() - t0 > self.timeout_s:
+                    raise RuntimeError(f"rendezvous: {spec.mode} waited {self.timeout_s} s")
+                time.sleep(0.02)
+        return _stand_in(spec, worker)
+
+
+@dataclass(frozen=True)
+class FailIn:
+    """A runner factory that fails (RuntimeError, not the user's doing) to build the robots of
+    one object's row; test_reproduce's stand-in robot elsewhere."""
+
+    object: str
+    mode: str
+
+    def __call__(self, spec, worker):
+        if (spec.object, spec.mode) == (self.object, self.mode):
+            raise RuntimeError("robot on fire")
+        return _stand_in(spec, worker)
