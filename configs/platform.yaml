@@ -102,13 +102,14 @@ ft:
   # low-pass) of the 804 closings of the same runs whose approach stayed within the
   # free-motion thresholds (732 with nothing but the pads on the object and the fingers in
   # the foam within the slight push, 72 with another contact; graspexp/audit.py; `graspexp
-  # audit` prints the rates). A 100 N squeeze on a sloped surface presses the object into the
-  # floor with tens of newtons, which the sensor reads. The thresholds of 0.5% false alarms
-  # (2 of 732) detect the same 1 of the 72 as those of 1%, with fewer false alarms: the point
-  # of the measured curve where fewer false alarms cost no detection. The sensor cannot tell a
-  # closing collision from a squeeze: at 5% false alarms it detects 7 of 72.
-  closing_force_threshold_n: 95.54
-  closing_torque_threshold_nm: 6.624
+  # audit` prints the rates). The free-motion rule's standard, 1 false alarm in 1,000 clean
+  # closings: the largest clean peaks, rounded up. A 100 N squeeze on a sloped surface
+  # presses the object into the floor with tens of newtons, which the sensor reads, so the
+  # sensor cannot tell a closing collision from a squeeze: at 1% false alarms it detects 1 of
+  # the 72, at 5% 7; no detection is worth a laxer rate (the 0.5% thresholds, 95.54 N /
+  # 6.624 N m, gave 7 closing alarms in a full reproduction, all false).
+  closing_force_threshold_n: 104.55
+  closing_torque_threshold_nm: 6.657
   check_every: 1           # steps between residual checks (1 = every 2 ms)
   # The controller's low-pass of the residual (first order, at the checks' 500 Hz; graspexp/
   # robot.py): a tenth of the sampling rate, the usual bandwidth of a signal sampled at that

@@ -175,23 +175,28 @@ def test_interventions_are_counted_by_reason():
     assert got == {"moved the object: landed outside": 2, "notified a visible push": 1}
 
 
-def test_the_closing_thresholds_are_the_measured_half_percent_false_alarm_ones(platform):
+def test_the_closing_thresholds_are_the_measured_one_in_a_thousand_ones(platform):
     """configs/platform.yaml's closing thresholds come from the committed measurement
-    (assets/calibration/closing_peaks.json, README there): 0.5% false alarms on its clean
-    closings, to the rounding written in the config, and they detect as many closings with
-    another contact as the thresholds of 1% do (the reason for that point)."""
+    (assets/calibration/closing_peaks.json, README there) by the free-motion rule's standard,
+    1 false alarm in 1,000 clean closings (fewer than 1,000 measured: the largest clean peaks),
+    rounded up: no clean closing over them. (The measured reason the closing rule gets no
+    laxer rate: up to 1% false alarms it detects at most 1 of the closings with another
+    contact.)"""
     data = json.loads(CALIBRATION.read_text())
     peaks = np.column_stack([data["peak_force_n"], data["peak_torque_nm"]])
     clean = np.asarray(data["clean"], bool)
-    assert clean.sum() >= 500  # enough clean closings for a 99.75th percentile
-    force, torque = thresholds_of_peaks(peaks, clean, 0.005)
-    assert platform.ft.closing_force_threshold_n == pytest.approx(force, abs=0.05)
-    assert platform.ft.closing_torque_threshold_nm == pytest.approx(torque, abs=0.005)
-    over = (peaks[:, 0] > force) | (peaks[:, 1] > torque)
-    assert (over & clean).sum() / clean.sum() <= 0.005
+    assert clean.sum() >= 500
+    force, torque = thresholds_of_peaks(peaks, clean, 0.001)
+    ft = platform.ft
+    assert 0.0 <= ft.closing_force_threshold_n - force < 0.01
+    assert 0.0 <= ft.closing_torque_threshold_nm - torque < 0.001
+    over = (peaks[:, 0] > ft.closing_force_threshold_n) | (
+        peaks[:, 1] > ft.closing_torque_threshold_nm
+    )
+    assert not (over & clean).any()
     f1, t1 = thresholds_of_peaks(peaks, clean, 0.01)
     over1 = (peaks[:, 0] > f1) | (peaks[:, 1] > t1)
-    assert (over & ~clean).sum() == (over1 & ~clean).sum()
+    assert (over1 & ~clean).sum() <= 1
 
 
 def test_the_slight_push_is_the_pads_half_height(pan, platform):
