@@ -163,6 +163,15 @@ cameras:
   height: 480
   fovy_deg: 45.0
   baseline: 0.12                # m, along the camera x axis
+  # m, a third camera above the left one along camera y (an L-shaped trinocular rig, as Point
+  # Grey's Digiclops): a pair triangulates no edge along its own epipolar lines, and on the
+  # floor every pair has such a direction at every point (the epipolar plane through the point
+  # meets the floor in a line), so the knife lying along the baseline gave no 3-D edges. Two
+  # baselines at right angles leave only lines through the left camera's centre
+  # (graspexp/vision/rig.py).
+  # 0.10 m: the largest whole centimetre that keeps the parked gripper out of the top image
+  # (at 0.12 its fingers show at the image's top rows; tests/test_scene.py).
+  vertical_baseline: 0.10
   rig_position: [1.0, 0.0, 0.8] # midpoint of the two cameras
   target: [0.45, 0.0, 0.0]      # point the rig looks at (drop area centre)
   # Temporal noise of each pixel (and colour channel), modelled under imperfections.image_noise:

@@ -285,7 +285,8 @@ class CalibrationErrorSection(Frozen):
 
 
 class CamerasSection(Frozen):
-    """Stereo rig: image size (px), vertical field of view (deg), baseline (m), placement (m);
+    """Stereo rig: image size (px), vertical field of view (deg), baselines (m: left-right along
+    camera x, left-top along camera y), placement (m);
     its temporal noise and the errors of its calibration (modelled under the platform's
     `image_noise` and `calibration` imperfections)."""
 
@@ -293,6 +294,7 @@ class CamerasSection(Frozen):
     height: Annotated[int, Field(ge=16, le=4096)] = 480
     fovy_deg: Annotated[float, Field(gt=1.0, lt=170.0)] = 45.0
     baseline: Positive = 0.12
+    vertical_baseline: Positive = 0.10  # m, the top camera above the left one (camera y)
     rig_position: tuple[float, float, float] = (1.0, 0.0, 0.8)
     target: tuple[float, float, float] = (0.45, 0.0, 0.0)
     noise: CameraNoiseSection = CameraNoiseSection()

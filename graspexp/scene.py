@@ -44,6 +44,7 @@ WORLD_XML = REPO_ROOT / "scenes" / "world.xml"
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 7))
 FINGER_JOINTS = ("finger_left", "finger_right")
 STEREO_CAMERAS = ("stereo_left", "stereo_right")
+TOP_CAMERA = "stereo_top"  # above stereo_left: the rig's vertical pair (vision/rig.py)
 PAD_GEOMS = ("finger_left_pad", "finger_right_pad")
 
 #: Contact bits: robot geoms (type 2, affinity 1) touch the floor and the object (type 1,
@@ -76,17 +77,23 @@ def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def stereo_rig_poses(platform: PlatformConfig) -> dict[str, Pose]:
-    """World poses (MuJoCo camera frames) of `stereo_left` and `stereo_right`.
+    """World poses (MuJoCo camera frames) of `stereo_left`, `stereo_right` and `stereo_top`.
 
-    Both cameras share the orientation of a camera at the rig's midpoint looking at the target;
-    they sit at -/+ baseline/2 along that camera's x axis (left camera at -x).
+    All three share the orientation of a camera at the rig's midpoint looking at the target;
+    left and right sit at -/+ baseline/2 along that camera's x axis (left camera at -x), the
+    top camera `vertical_baseline` above the left one along its y axis (an L: vision/rig.py).
     """
     cams = platform.cameras
     centre = np.asarray(cams.rig_position, dtype=float)
     quat = look_at(centre, cams.target)
-    x_axis = Pose(np.zeros(3), quat).as_matrix()[:3, 0]
-    half = 0.5 * cams.baseline * x_axis
-    return {"stereo_left": Pose(centre - half, quat), "stereo_right": Pose(centre + half, quat)}
+    axes = Pose(np.zeros(3), quat).as_matrix()[:3, :3]
+    half = 0.5 * cams.baseline * axes[:, 0]
+    up = cams.vertical_baseline * axes[:, 1]
+    return {
+        "stereo_left": Pose(centre - half, quat),
+        "stereo_right": Pose(centre + half, quat),
+        TOP_CAMERA: Pose(centre - half + up, quat),
+    }
 
 
 @contextlib.contextmanager
@@ -376,7 +383,7 @@ def _ids(model: mujoco.MjModel) -> SceneIds:
             object_qpos=object_qpos,
             object_dof=object_dof,
             object_geoms=object_geoms,
-            cameras={n: model.camera(n).id for n in (*STEREO_CAMERAS, "overview")},
+            cameras={n: model.camera(n).id for n in (*STEREO_CAMERAS, TOP_CAMERA, "overview")},
         )
     except KeyError as exc:
         raise SceneError(f"the scene model lacks {exc}") from None

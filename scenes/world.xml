@@ -10,7 +10,10 @@
   constant 0.03 s, damping ratio 0.25) serves any other contact (an arm link).
   Cameras follow MuJoCo's convention: each looks along its -z axis, +x to the right of the
   image, +y up. The rig sits 0.8 m up and ~0.55 m in front of the drop area (x in [0.30, 0.60],
-  y in [-0.25, 0.25]), tilted down towards its centre, with a 0.12 m baseline along camera x.
+  y in [-0.25, 0.25]), tilted down towards its centre, with a 0.12 m baseline along camera x;
+  a third camera, `stereo_top`, sits 0.10 m above the left one along camera y (an L-shaped
+  trinocular rig: what one pair cannot triangulate, along its epipolar lines, the other pair
+  can; graspexp/vision/rig.py).
 -->
 <mujoco model="graspexp_world">
   <compiler angle="radian" autolimits="true"/>
@@ -43,6 +46,8 @@
     <camera name="stereo_left" mode="fixed" fovy="45" pos="1.0 -0.06 0.8"
             xyaxes="0 1 0 -0.82404192 0 0.56652882"/>
     <camera name="stereo_right" mode="fixed" fovy="45" pos="1.0 0.06 0.8"
+            xyaxes="0 1 0 -0.82404192 0 0.56652882"/>
+    <camera name="stereo_top" mode="fixed" fovy="45" pos="0.91759581 -0.06 0.85665288"
             xyaxes="0 1 0 -0.82404192 0 0.56652882"/>
     <camera name="overview" mode="fixed" fovy="50" pos="1.3 -1.1 1.1"
             xyaxes="0.65 0.76 0 -0.40 0.34 0.85"/>

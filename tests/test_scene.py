@@ -12,6 +12,7 @@ from graspexp.objects import load_object, object_names
 from graspexp.scene import (
     ARM_JOINTS,
     STEREO_CAMERAS,
+    TOP_CAMERA,
     Scene,
     SceneError,
     build_scene,
@@ -135,17 +136,22 @@ def test_look_at_frame():
     assert abs(r[2, 0]) < 1e-12  # image x horizontal
     assert r[2, 1] > 0  # image y up
     poses = stereo_rig_poses(load_platform())
-    assert set(poses) == set(STEREO_CAMERAS)
+    assert set(poses) == {*STEREO_CAMERAS, TOP_CAMERA}
+    # The L: the top camera above the left one by the vertical baseline, along camera y.
+    left, top = poses["stereo_left"], poses[TOP_CAMERA]
+    up = quat_to_matrix(left.quaternion)[:, 1]
+    vb = load_platform().cameras.vertical_baseline
+    np.testing.assert_allclose(top.position - left.position, vb * up, atol=1e-12)
 
 
 def test_parked_arm_leaves_the_drop_area_in_view(platform):
-    """From both cameras, every ray to the drop area's floor hits the floor first."""
+    """From every camera, every ray to the drop area's floor hits the floor first."""
     scene = build_scene(None, platform)
     m, d = scene.model, scene.data
     da = platform.drop_area
     floor = scene.ids.floor_geom
     geomid = np.zeros(1, dtype=np.int32)
-    for name in STEREO_CAMERAS:
+    for name in (*STEREO_CAMERAS, TOP_CAMERA):
         origin = scene.camera_to_world(name).position
         for x in np.linspace(*da.x, 7):
             for y in np.linspace(*da.y, 9):
@@ -171,7 +177,7 @@ def test_parked_arm_is_out_of_both_images(platform):
         pytest.skip(f"no OpenGL: {exc}")
     with renderer:
         renderer.enable_segmentation_rendering()
-        for name in STEREO_CAMERAS:
+        for name in (*STEREO_CAMERAS, TOP_CAMERA):
             renderer.update_scene(d, camera=name)
             seg = renderer.render()
             geoms = seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]

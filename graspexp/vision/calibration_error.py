@@ -36,9 +36,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from graspexp.scene import stereo_rig_poses
+from graspexp.scene import STEREO_CAMERAS, stereo_rig_poses
 from graspexp.se3 import exp_so3, quat_to_matrix
-from graspexp.vision.camera import CameraCalibration, StereoCalibration, calibrate_stereo
+from graspexp.vision.camera import (
+    CameraCalibration,
+    StereoCalibration,
+    calibrate_stereo,
+    quarter_turned,
+)
 
 __all__ = [
     "CALIBRATION_STREAM",
@@ -103,6 +108,24 @@ class CalibrationError:
             _camera(right, self._K(right.K, 1), r_r, t_r),
         )
 
+    def believed_vertical(
+        self, pair: StereoCalibration, top: CameraCalibration
+    ) -> StereoCalibration:
+        """The believed calibration of the rig's vertical pair (left and `top`, the exact top
+        camera; both quarter turned, camera.quarter_turned): the left camera as `believed(pair)`
+        has it, so both pairs agree on it, and the top camera's pose relative to the left and
+        its intrinsics off by the right camera's draw (its row of `intrinsics`, exp([w]) and dT
+        applied in the top camera's frame): one draw of a camera's and a baseline's errors
+        serves both baselines (the sizes are those of the same checkerboard calibration)."""
+        left_b = self.believed(pair).left
+        left = pair.left
+        r_lt = top.R @ left.R.T
+        t_lt = top.t - r_lt @ left.t
+        r_lt_b = exp_so3(self.stereo_rotation) @ r_lt
+        t_lt_b = t_lt + self.stereo_translation
+        top_b = _camera(top, self._K(top.K, 1), r_lt_b @ left_b.R, r_lt_b @ left_b.t + t_lt_b)
+        return calibrate_stereo(quarter_turned(left_b), quarter_turned(top_b))
+
     def _K(self, K: np.ndarray, cam: int) -> np.ndarray:
         dfx, dfy, dcx, dcy = self.intrinsics[cam]
         out = K.astype(float).copy()
@@ -160,9 +183,10 @@ def rig_calibration(cameras) -> StereoCalibration:
     f = 0.5 * h / math.tan(0.5 * math.radians(cameras.fovy_deg))
     K = np.array([[f, 0.0, (w - 1) / 2.0], [0.0, f, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
     out = []
-    for name, pose in stereo_rig_poses(_Platform(cameras)).items():
-        R = (quat_to_matrix(pose.quaternion) @ np.diag([1.0, -1.0, -1.0])).T
-        out.append(CameraCalibration(name, w, h, K, R, -R @ pose.position))
+    poses = stereo_rig_poses(_Platform(cameras))
+    for name in STEREO_CAMERAS:
+        R = (quat_to_matrix(poses[name].quaternion) @ np.diag([1.0, -1.0, -1.0])).T
+        out.append(CameraCalibration(name, w, h, K, R, -R @ poses[name].position))
     return calibrate_stereo(*out)
 
 

@@ -22,15 +22,19 @@ from graspexp.errors import GraspexpError
 __all__ = [
     "LEFT",
     "RIGHT",
+    "TOP",
     "CameraCalibration",
     "StereoCalibration",
     "StereoCamera",
     "calibrate_camera",
     "calibrate_stereo",
+    "quarter_turned",
+    "turn_image",
 ]
 
 LEFT = "stereo_left"
 RIGHT = "stereo_right"
+TOP = "stereo_top"
 
 
 @dataclass(frozen=True)
@@ -157,6 +161,24 @@ class StereoCalibration:
         )
 
 
+def quarter_turned(cam: CameraCalibration) -> CameraCalibration:
+    """The calibration of `turn_image` of cam's images (a quarter turn clockwise: the image's
+    up becomes its right): pixel (u', v') = (h - 1 - v, u) of a w x h image, an h x w image;
+    camera axes x' = -y, y' = x, z' = z, so K' = [[fy, 0, h - 1 - cy], [0, fx, cx], [0, 0, 1]].
+    A pair stacked along camera y (the top camera above the left one) becomes, turned, a pair
+    along x' that `calibrate_stereo` rectifies to rows like any other."""
+    K = cam.K
+    kq = np.array([[K[1, 1], 0.0, cam.height - 1 - K[1, 2]], [0.0, K[0, 0], K[0, 2]],
+                   [0.0, 0.0, 1.0]])  # fmt: skip
+    q = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    return CameraCalibration(cam.name, cam.height, cam.width, kq, q @ cam.R, q @ cam.t)
+
+
+def turn_image(image: np.ndarray) -> np.ndarray:
+    """The image (h, w, ...) turned a quarter clockwise, (w, h, ...): see `quarter_turned`."""
+    return np.ascontiguousarray(np.rot90(image, -1))
+
+
 def calibrate_stereo(left: CameraCalibration, right: CameraCalibration) -> StereoCalibration:
     """Rectification of a calibrated pair; skipped (identity) when it is already rectified."""
     if (left.width, left.height) != (right.width, right.height):
@@ -194,7 +216,11 @@ def calibrate_stereo(left: CameraCalibration, right: CameraCalibration) -> Stere
 
 
 class StereoCamera:
-    """Renders the stereo pair with perception settings: no shadows, reflections or MSAA.
+    """Renders the stereo pair with perception settings: no shadows, reflections or MSAA; and
+    the rig's third camera `top` (above the left one) where the model has it.
+
+    calibration: the left-right pair's; vertical: the left-top pair's, both quarter turned
+    (`quarter_turned`; None without a top camera).
 
     One `mujoco.Renderer` is created and reused. `model.vis.quality.offsamples` is set to 0
     and the offscreen buffer is enlarged when needed (both change only rendering).
@@ -208,6 +234,7 @@ class StereoCamera:
         height: int = 480,
         left: str = LEFT,
         right: str = RIGHT,
+        top: str | None = TOP,
     ) -> None:
         for name in (left, right):
             if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name) < 0:
@@ -228,10 +255,20 @@ class StereoCamera:
         self.option = mujoco.MjvOption()
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
+        cal_left = calibrate_camera(model, data, left, self.width, self.height)
         self.calibration = calibrate_stereo(
-            calibrate_camera(model, data, left, self.width, self.height),
-            calibrate_camera(model, data, right, self.width, self.height),
+            cal_left, calibrate_camera(model, data, right, self.width, self.height)
         )
+        self.top = (
+            top if top and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, top) >= 0 else None
+        )
+        self.top_calibration: CameraCalibration | None = None
+        self.vertical: StereoCalibration | None = None
+        if self.top is not None:
+            self.top_calibration = calibrate_camera(model, data, self.top, self.width, self.height)
+            self.vertical = calibrate_stereo(
+                quarter_turned(cal_left), quarter_turned(self.top_calibration)
+            )
 
     def _render_one(self, data: mujoco.MjData, name: str, depth: bool) -> np.ndarray:
         r = self.renderer
@@ -252,6 +289,13 @@ class StereoCamera:
         return self._render_one(data, self.names[0], False), self._render_one(
             data, self.names[1], False
         )
+
+    def render_all(self, data: mujoco.MjData) -> tuple[np.ndarray, ...]:
+        """Left, right and (with a top camera) top RGB images (height, width, 3) uint8."""
+        pair = self.render(data)
+        if self.top is None:
+            return pair
+        return (*pair, self._render_one(data, self.top, False))
 
     def render_depth(self, data: mujoco.MjData, camera: int = 0) -> np.ndarray:
         """Depth (metres along the optical axis) (height, width) float32 of camera 0 (left)

@@ -39,16 +39,19 @@ from graspexp.vision.model import (
 )
 from graspexp.vision.pose import PoseEstimate, PoseEstimator
 from graspexp.vision.pose_params import PoseParams
-from graspexp.vision.stereo_edges import StereoEdges, extract_descriptors
+from graspexp.vision.rig import extract_rig
+from graspexp.vision.stereo_edges import StereoEdges
 
 __all__ = ["Perception", "View", "initial_density_for"]
 
 
 class View:
-    """What one stereo view gave: the images, the descriptors (world) and the 2-D edges."""
+    """What one view of the rig gave: the images (left, right and, on a trinocular rig, top),
+    the descriptors (world) of both pairs (vision/rig.py) and the left-right 2-D edges."""
 
-    def __init__(self, left, right, descriptors: Descriptors, edges: StereoEdges) -> None:
-        self.left, self.right = left, right
+    def __init__(self, images, descriptors: Descriptors, edges: StereoEdges) -> None:
+        self.images = tuple(images)
+        self.left, self.right = self.images[0], self.images[1]
         self.descriptors, self.edges = descriptors, edges
 
 
@@ -87,6 +90,9 @@ class Perception:
         exact = self.camera.calibration
         believed = exact if calibration_error is None else calibration_error.believed(exact)
         self._calibration = believed
+        self.vertical = self.camera.vertical  # the left-top pair's (quarter turned) or None
+        if calibration_error is not None and self.camera.top_calibration is not None:
+            self.vertical = calibration_error.believed_vertical(exact, self.camera.top_calibration)
         self.edge_params = edge_params
         self.view_params = view_params
         self.pose_params = pose_params
@@ -109,7 +115,7 @@ class Perception:
                 camera=self.camera,
                 cache_dir=self.cache_dir,
             )
-            self._estimator = PoseEstimator(vm, self.calibration, self.pose_params)
+            self._estimator = PoseEstimator(vm, self.calibration, self.pose_params, self.vertical)
         return self._estimator
 
     @property
@@ -119,15 +125,16 @@ class Perception:
 
     def capture(
         self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The stereo pair (RGB uint8 each) the cameras take of data (None: the scene's): the
-        renders, with the cameras' noise drawn from rng when the rig has noise."""
-        left, right = self.camera.render(self.data if data is None else data)
+    ) -> tuple[np.ndarray, ...]:
+        """The images (RGB uint8 each: left, right and, on a trinocular rig, top) the cameras
+        take of data (None: the scene's): the renders, with the cameras' noise drawn from rng
+        when the rig has noise."""
+        images = self.camera.render_all(self.data if data is None else data)
         if self.noise is None:
-            return left, right
+            return images
         if rng is None:
             raise ValueError("a camera with noise needs an rng to take an image")
-        return self.noise.apply(left, rng), self.noise.apply(right, rng)
+        return tuple(self.noise.apply(img, rng) for img in images)
 
     def look(
         self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None
@@ -135,18 +142,19 @@ class Perception:
         """Take and extract one stereo view (rng: the cameras' noise, see `capture`); returns
         it and the timings (s)."""
         t0 = time.perf_counter()
-        left, right = self.capture(data, rng)
+        images = self.capture(data, rng)
         t1 = time.perf_counter()
-        view = self.view(left, right)
+        view = self.view(*images)
         t2 = time.perf_counter()
         return view, {"render": t1 - t0, "extract": t2 - t1}
 
-    def view(self, left: np.ndarray, right: np.ndarray) -> View:
-        """The View (descriptors and 2-D edges) of a rendered stereo pair (RGB uint8 each)."""
-        desc, edges = extract_descriptors(
-            self.calibration, left, right, self.edge_params, floor=0.0, return_edges=True
+    def view(self, *images: np.ndarray) -> View:
+        """The View (descriptors and 2-D edges) of the rig's images (left, right[, top]; RGB
+        uint8 each)."""
+        desc, edges = extract_rig(
+            self.calibration, self.vertical, images, self.edge_params, floor=0.0
         )
-        return View(left, right, desc, edges)
+        return View(images, desc, edges)
 
     def estimate_view(
         self, view: View, rng: np.random.Generator, prior: PoseEstimate | None = None

@@ -85,19 +85,24 @@ class PoseEstimator:
     """Registers an object's view-aware model to the descriptors of one stereo view.
 
     vm: the object's model.ViewModel; stereo: the rig's calibration (rectified frames, and the
-    viewing direction of hypotheses). Its stages: visible (the model seen from a pose), search
+    viewing direction of hypotheses); vertical: its second pair's (vision/rig.py) or None.
+    Its stages: visible (the model seen from a pose), search
     (the coarse hypotheses), refinement and judge.
     """
 
     def __init__(
-        self, vm: ViewModel, stereo: StereoCalibration, params: PoseParams = PoseParams()
+        self,
+        vm: ViewModel,
+        stereo: StereoCalibration,
+        params: PoseParams = PoseParams(),
+        vertical: StereoCalibration | None = None,
     ) -> None:
         if len(vm.descriptors) < 10:
             raise ValueError("the visual model has fewer than 10 descriptors")
         self.vm = vm
         self.stereo = stereo
         self.params = params
-        self.visible = VisibleModel(vm, stereo, params)
+        self.visible = VisibleModel(vm, stereo, params, vertical)
         self.search = HypothesisSearch(self.visible, params)
         self.refinement = Refinement(self.visible, params)
         self.judge = Judge(self.visible, params)

@@ -30,7 +30,7 @@ from graspexp.vision.camera import StereoCalibration
 from graspexp.vision.descriptors import _pool
 from graspexp.vision.edges import EdgeParams, Edges2D, _canny, detect_edges
 
-__all__ = ["StereoEdges", "extract_descriptors", "match_stereo"]
+__all__ = ["StereoEdges", "edge_points", "extract_descriptors", "match_stereo"]
 
 
 class StereoEdges(NamedTuple):
@@ -283,6 +283,30 @@ def extract_descriptors(
     inside the workspace, without the pixels found to be floor texture (edges close to the
     rows cannot be told from the floor and stay).
     """
+    pts_w, tan_w, cols, pix, masks = edge_points(
+        stereo, left_image, right_image, params, floor, return_points, return_edges
+    )
+    desc = _pool(pts_w, tan_w, cols, params)
+    out = [desc]
+    if return_points:
+        out += [pts_w, pix]
+    if return_edges:
+        out.append(masks)
+    return out[0] if len(out) == 1 else tuple(out)
+
+
+def edge_points(
+    stereo: StereoCalibration,
+    left_image: np.ndarray,
+    right_image: np.ndarray,
+    params: EdgeParams = EdgeParams(),
+    floor: float | None = 0.0,
+    with_pixels: bool = False,
+    with_edges: bool = False,
+):
+    """The triangulated edge points of a stereo pair before pooling (see `extract_descriptors`):
+    positions (m, 3) and unit tangents (m, 3) in the world, side colours (m, 2, 3), and, when
+    asked, their left-image pixels (m, 2) (unrectified) and the StereoEdges (else None)."""
     left_r, right_r = stereo.rectify(left_image, right_image)
     canny_l = _canny(left_r, params)
     canny_r = _canny(right_r, params)
@@ -295,18 +319,16 @@ def extract_descriptors(
     cols = el.colours[li][good]
     rot, centre = stereo.rect_to_world
     pts_w = pts @ rot.T + centre
-    desc = _pool(pts_w, tan @ rot.T, cols, params)
-    out = [desc]
-    if return_points:
+    pix = masks = None
+    if with_pixels:
         pix = np.stack([el.x[li][good], el.y[li].astype(float)[good]], 1)
         if stereo.maps_left is not None:
             uvw = (pts @ stereo.R1) @ stereo.left.K.T  # X_left = R1^T X_rect
             pix = uvw[:, :2] / uvw[:, 2:3]
-        out += [pts_w, pix]
-    if return_edges:
+    if with_edges:
         sides = ((canny_l[0], kl, el_all), (canny_r[0], kr, er_all))
-        out.append(_edge_masks(sides, roi, floor))
-    return out[0] if len(out) == 1 else tuple(out)
+        masks = _edge_masks(sides, roi, floor)
+    return pts_w, tan @ rot.T, cols, pix, masks
 
 
 def _matchable(

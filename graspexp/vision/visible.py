@@ -33,17 +33,26 @@ def _shift(views: np.ndarray) -> np.ndarray:
 class VisibleModel:
     """The model descriptors of vm (model.ViewModel, object frame) seen from poses.
 
-    stereo: the rig's calibration (the viewing direction, the epipolar rows); params: the
-    tangent gate of a match (`max_tangent_deg`) and the row angle of `expected`.
+    stereo: the rig's calibration (the viewing direction, the epipolar rows); vertical: the
+    calibration of the rig's second (left-top, quarter turned) pair, whose rows `expected`
+    also counts (None: the pair alone, vision/rig.py); params: the tangent gate of a match
+    (`max_tangent_deg`) and the row angle of `expected`.
     Attributes: model (the descriptors), rig (3,) the rig's centre (world), radius (m) the
     largest distance of a model descriptor from the object frame's origin, dense (M, V) bool:
     the descriptors each view sees.
     """
 
-    def __init__(self, vm: ViewModel, stereo: StereoCalibration, params: PoseParams) -> None:
+    def __init__(
+        self,
+        vm: ViewModel,
+        stereo: StereoCalibration,
+        params: PoseParams,
+        vertical: StereoCalibration | None = None,
+    ) -> None:
         self.vm = vm
         self.model = vm.descriptors
         self.stereo = stereo
+        self.vertical = vertical
         self.params = params
         self.rig = 0.5 * (stereo.left.centre + stereo.right.centre)
         self.radius = float(np.max(np.linalg.norm(self.model.positions, axis=1)))
@@ -165,14 +174,23 @@ class VisibleModel:
         return np.isfinite(dist).reshape(h, ns) & (cos > self.cos_gate), mi
 
     def expected(self, mw: np.ndarray, mt: np.ndarray) -> np.ndarray:
-        """(H, N) bool: world points mw (H, N, 3) with tangents mt (H, N, 3) that stereo can
+        """(H, N) bool: world points mw (H, N, 3) with tangents mt (H, N, 3) that the rig can
         triangulate: their image direction is at least `min_row_angle_deg` from the epipolar
-        rows."""
-        rrot, centre = self.stereo.rect_to_world
-        q = (mw - centre) @ rrot
-        t = mt @ rrot
-        zz = np.maximum(q[..., 2:3], 1e-6)
-        du = t[..., :2] / zz - q[..., :2] * t[..., 2:3] / zz**2
-        n = np.linalg.norm(du, axis=-1)
-        sin_row = np.abs(du[..., 1]) / np.maximum(n, 1e-12)
-        return (n > 1e-9) & (sin_row > np.sin(np.radians(self.params.min_row_angle_deg)))
+        rows of the pair, or of the vertical pair where the rig has one."""
+        out = _off_rows(self.stereo, mw, mt, self.params.min_row_angle_deg)
+        if self.vertical is not None:
+            out |= _off_rows(self.vertical, mw, mt, self.params.min_row_angle_deg)
+        return out
+
+
+def _off_rows(stereo: StereoCalibration, mw: np.ndarray, mt: np.ndarray, deg: float):
+    """(H, N) bool: points mw with tangents mt (world, (H, N, 3)) whose image direction in the
+    rectified left image of `stereo` is at least `deg` degrees from its rows."""
+    rrot, centre = stereo.rect_to_world
+    q = (mw - centre) @ rrot
+    t = mt @ rrot
+    zz = np.maximum(q[..., 2:3], 1e-6)
+    du = t[..., :2] / zz - q[..., :2] * t[..., 2:3] / zz**2
+    n = np.linalg.norm(du, axis=-1)
+    sin_row = np.abs(du[..., 1]) / np.maximum(n, 1e-12)
+    return (n > 1e-9) & (sin_row > np.sin(np.radians(deg)))
