@@ -64,6 +64,7 @@ class Judge:
         pad, valid, _cen = vis.padded(vis.views(rot, tr))
         mw = se3.rotate_each(rot, vis.model.positions[pad]) + tr[:, None]
         mt = se3.rotate_each(rot, vis.model.tangents[pad])
+        valid = valid & vis.off_floor(mw)
         exp = vis.expected(mw, mt) & valid
         dist, _ = scene_tree.query(mw[exp], distance_upper_bound=gate)
         found = np.zeros(exp.shape, bool)
@@ -73,7 +74,7 @@ class Judge:
         if images is not None:
             dd = images.distances(mw.reshape(-1, 3)).reshape(*valid.shape, 2)
             on = np.all(dd <= p.edge_tolerance_px, axis=2) & valid
-            fe = on.sum(1) / valid.sum(1)
+            fe = on.sum(1) / np.maximum(valid.sum(1), 1)
             fx = images.explained_batch(mw, valid, p.edge_tolerance_px)
         return FitScores(sel.sum(1), fs, fm, fe, fs * fm * fe * fx)
 

@@ -35,6 +35,8 @@ __all__ = [
     "acquire_model",
     "acquire_view_model",
     "acquisition_orientations",
+    "sphere_directions",
+    "sphere_view_poses",
     "view_model",
     "visual_model",
 ]
@@ -213,19 +215,23 @@ def _cached(path: Path | None, load, acquire):
 
 # -- the view-aware model used for pose estimation --------------------------------------------
 
+VIEW_MODEL_VERSION = 4  # of the view-aware model's format and acquisition (its cache key)
+
 
 @dataclass(frozen=True)
 class ViewModelParams:
-    """Acquisition of the view-aware model: the object in each of its `max_stable` likeliest
-    resting poses, turned about the vertical in `yaw_steps` steps, at `centre` (world x, y, m)
-    in front of the rig. Visibility: a descriptor counts as seen from a view when its depth is
-    within `depth_tolerance` (m) of the nearest surface around its pixel and a 2-D edge lies
-    within `edge_tolerance_px` of it, in both images."""
+    """Acquisition of the view-aware model: the object alone (no floor, nothing else), held at
+    `position` (world, m) in front of the rig and turned so that the rig lies, in the object
+    frame, along each of `views` directions spread evenly over the whole sphere (a Fibonacci
+    spiral), turned about that line by the golden angle from one view to the next. No
+    resting pose enters: the directions are the sphere's, so any pose (resting, leaning on a
+    handle, held in the gripper) has an acquisition view within ~sqrt(4 pi / views) rad of its
+    own. Visibility: a descriptor counts as seen from a view when its depth is within
+    `depth_tolerance` (m) of the nearest surface around its pixel and a 2-D edge lies within
+    `edge_tolerance_px` of it, in both images."""
 
-    yaw_steps: int = 30
-    max_stable: int = 4
-    min_stable_probability: float = 0.004
-    centre: tuple[float, float] = (0.45, 0.0)
+    views: int = 240
+    position: tuple[float, float, float] = (0.45, 0.0, 0.12)
     voxel: float = 0.004
     min_views: int = 2
     depth_tolerance: float = 0.005
@@ -238,22 +244,18 @@ class ViewModel:
 
     descriptors: n of them. visible (n, V) bool: descriptor i is an image edge in view j.
     view_dirs (V, 3): unit direction, object frame, from the object's origin to the midpoint of
-    the stereo rig in view j. view_pose (V,) index into `stable` of the view's resting pose.
-    stable: the resting poses [(object_to_world with x = y = 0, probability), ...].
+    the stereo rig in view j (spread over the whole sphere, see ViewModelParams).
     """
 
     descriptors: Descriptors
     visible: np.ndarray
     view_dirs: np.ndarray
-    view_pose: np.ndarray
-    stable: tuple[tuple[se3.Pose, float], ...]
 
     def nearest_view(self, dirs: np.ndarray) -> np.ndarray:
         """Index (h,) of the view whose direction is closest to each of dirs (h, 3)."""
         return np.argmax(np.atleast_2d(dirs) @ self.view_dirs.T, axis=1)
 
     def save(self, path) -> None:
-        sp = np.array([np.r_[p.position, p.quaternion, pr] for p, pr in self.stable])
         np.savez_compressed(
             path,
             positions=self.descriptors.positions,
@@ -262,8 +264,6 @@ class ViewModel:
             visible=np.packbits(self.visible, axis=1),
             n_views=len(self.view_dirs),
             view_dirs=self.view_dirs,
-            view_pose=self.view_pose,
-            stable=sp,
         )
 
     @classmethod
@@ -272,10 +272,44 @@ class ViewModel:
             desc = Descriptors(z["positions"], z["tangents"], z["colours"])
             nv = int(z["n_views"])
             vis = np.unpackbits(z["visible"], axis=1)[:, :nv].astype(bool)
-            stable = tuple(
-                (se3.Pose(r[:3].copy(), r[3:7].copy()), float(r[7])) for r in z["stable"]
-            )
-            return cls(desc, vis, z["view_dirs"], z["view_pose"], stable)
+            return cls(desc, vis, z["view_dirs"])
+
+
+def sphere_directions(n: int) -> np.ndarray:
+    """n unit vectors (n, 3) spread evenly over the sphere (Fibonacci spiral)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * np.arange(n)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+
+
+def _rotation_to(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) taking unit u to unit v by the shortest arc (a half turn about an
+    axis normal to u when v = -u)."""
+    axis = np.cross(u, v)
+    s, c = float(np.linalg.norm(axis)), float(u @ v)
+    if s < 1e-9:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return se3.quat_to_matrix(se3.axis_angle_to_quat(perp / np.linalg.norm(perp), np.pi))
+    return se3.quat_to_matrix(se3.axis_angle_to_quat(axis / s, np.arctan2(s, c)))
+
+
+def sphere_view_poses(params: ViewModelParams, rig: np.ndarray) -> list[se3.Pose]:
+    """object_to_world of each acquisition view: the object at `params.position`, turned so
+    that the rig's centre rig (3,) (world) lies along sphere_directions(views)[j] in the object
+    frame, then turned about the line to the rig by j times the golden angle."""
+    pos = np.asarray(params.position, float)
+    to_rig = (rig - pos) / np.linalg.norm(rig - pos)
+    golden = np.pi * (3.0 - np.sqrt(5.0))
+    out = []
+    for j, d in enumerate(sphere_directions(params.views)):
+        roll = se3.quat_to_matrix(se3.axis_angle_to_quat(to_rig, golden * j))
+        rot = roll @ _rotation_to(d, to_rig)
+        out.append(se3.Pose(pos.copy(), se3.matrix_to_quat(rot)))
+    return out
 
 
 class _ObjectAlone:
@@ -321,20 +355,6 @@ class _ObjectAlone:
         mujoco.mj_forward(self.model, self.data)
 
 
-def _view_poses(stable, params: ViewModelParams) -> list[tuple[int, se3.Pose]]:
-    out = []
-    yaws = np.arange(params.yaw_steps) * (2 * np.pi / params.yaw_steps)
-    for k, (sp, _prob) in enumerate(stable):
-        for yaw in yaws:
-            qz = se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), yaw)
-            q = se3.quat_mul(qz, sp.quaternion)
-            rz = se3.quat_to_matrix(qz)
-            pos = rz @ np.asarray(sp.position, float)
-            pos[:2] += params.centre
-            out.append((k, se3.Pose(pos, q)))
-    return out
-
-
 def _seen(
     stereo, camera: int, points: np.ndarray, depth: np.ndarray, edges: np.ndarray, params
 ) -> np.ndarray:
@@ -357,33 +377,26 @@ def _seen(
 def acquire_view_model(
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    stable_poses: list[tuple[se3.Pose, float]],
     params: ViewModelParams = ViewModelParams(),
     edge_params: EdgeParams = EdgeParams(),
     camera: StereoCamera | None = None,
 ) -> ViewModel:
-    """The view-aware model: descriptors of the object resting on the floor in its resting
-    poses (poses known, as when the robot places the object itself), extracted as in a scene
-    (floor removal included), pooled in the object frame, and for each view the pooled
-    descriptors it sees as image edges after floor removal (the depth buffer is used here, at
-    acquisition only, to tell which model edges a view can see).
-
-    stable_poses: e.g. objects.stable_poses(obj), likeliest first.
+    """The view-aware model: descriptors of the object alone, held in each acquisition view of
+    `sphere_view_poses` (poses known: the robot holds it), extracted without a floor, pooled
+    in the object frame; and for each view the pooled descriptors it sees as image edges (the
+    depth buffer is used here, at acquisition only, to tell which model edges a view can see).
+    Only the left-right pair serves: over the sphere's views every edge is seen off the rows.
     """
-    chosen = [sp for sp in stable_poses if sp[1] >= params.min_stable_probability]
-    stable = tuple((chosen or list(stable_poses[:1]))[: params.max_stable])
-    if not stable:
-        raise ValueError("no resting poses given")
     cam = camera or StereoCamera(model, data)
-    views = _view_poses(stable, params)
     rig = 0.5 * (cam.calibration.left.centre + cam.calibration.right.centre)
+    views = sphere_view_poses(params, rig)
     try:
-        with _ObjectAlone(model, data, cam, keep_floor=True) as scene:
+        with _ObjectAlone(model, data, cam) as scene:
             parts = []
-            for _k, pose in views:
+            for pose in views:
                 scene.place(pose.position, pose.quaternion)
                 left, right = cam.render(data)
-                d = extract_descriptors(cam.calibration, left, right, edge_params, floor=0.0)
+                d = extract_descriptors(cam.calibration, left, right, edge_params, floor=None)
                 rot = se3.quat_to_matrix(pose.quaternion)
                 parts.append(d.transformed(rot.T, -rot.T @ pose.position))
             allv = Descriptors.concatenate(parts)
@@ -396,11 +409,11 @@ def acquire_view_model(
             pooled = _on_object(pooled, model)
             visible = np.zeros((len(pooled), len(views)), bool)
             dirs = np.zeros((len(views), 3))
-            for j, (_k, pose) in enumerate(views):
+            for j, pose in enumerate(views):
                 scene.place(pose.position, pose.quaternion)
                 left, right = cam.render(data)
                 _d, masks = extract_descriptors(
-                    cam.calibration, left, right, edge_params, floor=0.0, return_edges=True
+                    cam.calibration, left, right, edge_params, floor=None, return_edges=True
                 )
                 rot = se3.quat_to_matrix(pose.quaternion)
                 pw = pooled.positions @ rot.T + pose.position
@@ -416,14 +429,13 @@ def acquire_view_model(
     finally:
         if camera is None:
             cam.close()
-    return ViewModel(pooled, visible, dirs, np.array([k for k, _ in views]), stable)
+    return ViewModel(pooled, visible, dirs)
 
 
 def view_model(
     obj,
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    stable_poses: list[tuple[se3.Pose, float]],
     params: ViewModelParams = ViewModelParams(),
     edge_params: EdgeParams = EdgeParams(),
     camera: StereoCamera | None = None,
@@ -435,14 +447,12 @@ def view_model(
         path = None
         if cache_dir is not None:
             key = model_key(obj, cam.calibration, params, edge_params)
-            h = hashlib.sha256(key.encode())
-            for p, pr in stable_poses:
-                h.update(np.round(np.r_[p.position, p.quaternion, pr], 6).tobytes())
+            h = hashlib.sha256(f"{key}-views-v{VIEW_MODEL_VERSION}".encode())
             path = Path(cache_dir) / f"{obj.name}-views-{h.hexdigest()[:16]}.npz"
         return _cached(
             path,
             ViewModel.load,
-            lambda: acquire_view_model(model, data, stable_poses, params, edge_params, cam),
+            lambda: acquire_view_model(model, data, params, edge_params, cam),
         )
     finally:
         if camera is None:

@@ -22,7 +22,6 @@ import mujoco
 import numpy as np
 
 from graspexp.scene import build_scene
-from graspexp.stable_poses import stable_poses
 from graspexp.vision.calibration_error import CalibrationError
 from graspexp.vision.camera import StereoCalibration, StereoCamera
 from graspexp.vision.descriptors import Descriptors
@@ -109,7 +108,6 @@ class Perception:
                 self.obj,
                 self.model,
                 self.data,
-                stable_poses(self.obj),
                 self.view_params,
                 self.edge_params,
                 camera=self.camera,

@@ -192,7 +192,10 @@ class PoseEstimator:
             )
             if est.ok and not moved and est.score >= p.track_min_score_ratio * prior.score:
                 return replace(est, tracked=True)
-        return self._refined_best(self.search.search(near, images), near, near_tree, images)
+        hyps = self.search.search(near, images)
+        if not hyps:
+            return PoseEstimate(False, None, 0, 0.0, 0.0, 0.0, np.inf, 0.0, "no pose hypothesis")
+        return self._refined_best(hyps, near, near_tree, images)
 
     def _refined_best(self, hyps, near: Descriptors, near_tree: cKDTree, images) -> PoseEstimate:
         """Refine hypotheses [(rotation (3, 3), translation (3,)), ...] together and judge the

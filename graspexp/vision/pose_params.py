@@ -21,20 +21,32 @@ class PoseParams:
     # Matching a scene descriptor to the visible model, and what stereo can triangulate.
     max_tangent_deg: float = 35.0
     min_row_angle_deg: float = 20.0
-    # The hypothesis search (hypotheses.HypothesisSearch).
-    yaw_steps: int = 36
-    vote_scene: int = 40
-    vote_bin: float = 0.006
-    vote_height: float = 0.008
-    coarse_gates: tuple[float, ...] = (0.012, 0.008, 0.006)
+    # Model descriptors lower than this (m, world) at a pose are not expected in the images:
+    # the scene's floor removal takes the edges where the object meets the floor.
+    model_floor_band: float = 0.008
+    # The hypothesis search (hypotheses.HypothesisSearch): point-pair voting over SO(3)
+    # (pair_features.PairFeatures), then a 6-D ICP and the scores.
+    ppf_voxel: float = 0.010  # the model's descriptors in the pair table: one per voxel (m)
+    ppf_min_distance: float = 0.015  # shortest pair (m)
+    ppf_min_angle_deg: float = 15.0  # the reference tangent at least this far off the pair
+    ppf_distance_step: float = 0.008  # feature bins (m, degrees)
+    ppf_angle_step_deg: float = 10.0
+    ppf_angle_bins: int = 30  # bins of the rotation about the reference tangent
+    ppf_refs: int = 40  # scene reference descriptors (an even subset)
+    ppf_peaks: int = 3  # accumulator peaks per scene reference
+    ppf_cluster_distance: float = 0.02  # pose clustering (m, degrees)
+    ppf_cluster_angle_deg: float = 20.0
+    ppf_clusters: int = 200  # at most this many clusters are formed
+    ppf_candidates: int = 48  # clusters (most votes first) that go on to the ICP and scores
+    floor_penetration: float = 0.01  # m: a pose with the model further below z = 0 scores 0,
+    floor_outliers: float = 0.03  # unless at most this fraction of it is (strays of the model)
+    coarse_gates: tuple[float, ...] = (0.025, 0.015, 0.010, 0.006)  # the 6-D ICP's gates (m)
     keep: int = 6
     nms_distance: float = 0.01
     nms_angle_deg: float = 15.0
     coarse_explained: int = 16
     coarse_yaw_offsets_deg: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
     coarse_points: int = 100
-    coarse_icp_keep: int = 72  # hypotheses (most matches after one step) the ICP goes on with
-    coarse_candidates: int = 48  # hypotheses (best by fs after the translation ICP) scored in 2-D
     coarse_sigma_px: float = 3.0
     # The refinement (refinement.Refinement).
     fine_gates: tuple[float, ...] = (0.010, 0.006, 0.004, 0.004)

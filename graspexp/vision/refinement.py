@@ -52,7 +52,6 @@ class Refinement:
         descriptors near the object (world) and, when given, the 2-D edge images
         (EdgeImages). Without images a pose with fewer than 6 matches stops there."""
         p = self.params
-        vis = self.visible
         rot, tr = self.yaw_search(rot, tr, images)
         rot, tr = rot.copy(), tr.copy()
         if images is None:
@@ -60,6 +59,18 @@ class Refinement:
         else:
             gates = list(p.fine_gates) + [p.fine_gates[-1]] * len(p.joint_caps_px)
             steps = list(zip(gates, p.joint_caps_px, strict=False))
+        return self.gauss_newton(rot, tr, scene, images, steps)
+
+    def icp(self, rot: np.ndarray, tr: np.ndarray, scene: Descriptors, gates):
+        """Step 2 without the 2-D terms (a 6-D point-to-line ICP) over `gates` (m): the
+        moved poses (rot (H, 3, 3), tr (H, 3)); a pose with fewer than 6 matches stops."""
+        return self.gauss_newton(rot.copy(), tr.copy(), scene, None, [(g, None) for g in gates])
+
+    def gauss_newton(self, rot, tr, scene: Descriptors, images, steps):
+        """Gauss-Newton steps [(gate m, 2-D cap px or None), ...] of H poses (moved in place
+        and returned); without a cap (3-D only) a pose with fewer than 6 matches stops."""
+        p = self.params
+        vis = self.visible
         active = np.ones(len(rot), bool)
         for gate, cap in steps:
             views = vis.views(rot, tr)
@@ -131,16 +142,17 @@ class Refinement:
             sp, sv = vis.subset(p.yaw_search_points)
             fp, fv = sp[views], sv[views]
         mf = se3.rotate_each(rots, vis.model.positions[fp]) + trs[:, None]
+        fv = fv & vis.off_floor(mf)
         dd = images.distances(mf.reshape(-1, 3)).reshape(h * k, -1, 2)
         g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
-        fwd = ((g * fv[..., None]).sum(axis=(1, 2)) / (2 * fv.sum(1))).reshape(h, k)
+        fwd = ((g * fv[..., None]).sum(axis=(1, 2)) / (2 * np.maximum(fv.sum(1), 1))).reshape(h, k)
         # The image edges explained only for each one's likeliest turns (the others score 0).
         top = np.argsort(-fwd, axis=1, kind="stable")[:, : p.yaw_search_explained]
         top = (np.arange(h)[:, None] * k + top).reshape(-1)
         mw = se3.rotate_each(rots[top], vis.model.positions[pad[top]]) + trs[top, None]
         score = np.zeros(h * k)
         score[top] = fwd.reshape(-1)[top] * images.explained_batch(
-            mw, valid[top], p.coarse_sigma_px
+            mw, valid[top] & vis.off_floor(mw), p.coarse_sigma_px
         )
         best = np.arange(h) * k + np.argmax(score.reshape(h, k), axis=1)
         return rots[best], trs[best]
@@ -191,7 +203,7 @@ class Refinement:
         for cam in (0, 1):
             uv = images.pixels(xr, cam)
             rg = images.sample(cam, uv)  # (H N, 3): dt, d/du, d/dv
-            ok = (rg[:, 0] < cap) & valid.reshape(-1)
+            ok = (rg[:, 0] < cap) & valid.reshape(-1) & self.visible.off_floor(m)
             r, gu, gv = rg[:, 0] * ok, rg[:, 1] * ok, rg[:, 2] * ok
             x = xr[:, 0] - (images.baseline if cam == 1 else 0.0)
             y, z = xr[:, 1], np.maximum(xr[:, 2], 1e-6)

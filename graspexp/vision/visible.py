@@ -173,6 +173,13 @@ class VisibleModel:
         cos = np.abs(np.sum(tl * self.model.tangents[mi], axis=-1))
         return np.isfinite(dist).reshape(h, ns) & (cos > self.cos_gate), mi
 
+    def off_floor(self, mw: np.ndarray) -> np.ndarray:
+        """(...) bool: world points mw (..., 3) higher than `model_floor_band` above the floor
+        z = 0. The edges where an object meets the floor are floor to the scene's extraction
+        (stereo_edges.py drops what matches at the floor's disparity), so a model descriptor
+        there is not expected, whatever the view."""
+        return mw[..., 2] > self.params.model_floor_band
+
     def expected(self, mw: np.ndarray, mt: np.ndarray) -> np.ndarray:
         """(H, N) bool: world points mw (H, N, 3) with tangents mt (H, N, 3) that the rig can
         triangulate: their image direction is at least `min_row_angle_deg` from the epipolar
