@@ -4,8 +4,8 @@ refinement. No resting pose of the mesh and no other orientation prior: the hypo
 from the data; the only scene knowledge is the floor (z = 0), which the object cannot be under.
 
 1. Votes (pair_features.PairFeatures): an even subset of `ppf_refs` scene descriptors, each
-   paired with every scene descriptor near the object, vote for model correspondences and a
-   rotation about their tangent; the `ppf_candidates` pose clusters with most votes go on.
+   paired with an even subset of `ppf_partners` scene descriptors near the object, vote for
+   model correspondences and a rotation about their tangent; the `ppf_candidates` pose clusters with most votes go on.
 2. A 6-D point-to-line ICP (refinement.Refinement.icp) over `coarse_gates` against each
    pose's visible model (visible.VisibleModel: the view of the whole-sphere model nearest to
    the rig's direction). fs: the fraction of the scene descriptors explained.
@@ -92,7 +92,8 @@ class HypothesisSearch:
         p = self.params
         n = len(scene)
         refs = np.unique(np.linspace(0, n - 1, min(p.ppf_refs, n)).astype(int))
-        rot, tr, _votes = self.pairs.vote(scene, refs)
+        partners = np.unique(np.linspace(0, n - 1, min(p.ppf_partners, n)).astype(int))
+        rot, tr, _votes = self.pairs.vote(scene, refs, partners)
         return rot[: p.ppf_candidates], tr[: p.ppf_candidates]
 
     def above_floor(self, rot: np.ndarray, tr: np.ndarray) -> np.ndarray:

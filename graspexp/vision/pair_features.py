@@ -112,16 +112,16 @@ class PairFeatures:
         q = np.clip(q + 1, 0, 1023)
         return ((q[:, 0] * 1024 + q[:, 1]) * 1024 + q[:, 2]) * 1024 + q[:, 3]
 
-    def vote(self, scene: Descriptors, refs: np.ndarray):
+    def vote(self, scene: Descriptors, refs: np.ndarray, partners: np.ndarray):
         """Pose hypotheses object_to_world from the scene descriptors (world): the scene
-        reference descriptors refs (A,) (indices) pair with every scene descriptor. Returns
-        rotations (K, 3, 3), translations (K, 3) and votes (K,) of the pose clusters, most
-        votes first."""
+        reference descriptors refs (A,) (sorted indices) pair with the partners (P,)
+        (indices). Returns rotations (K, 3, 3), translations (K, 3) and votes (K,) of the pose
+        clusters, most votes first."""
         p = self.params
         sp = scene.positions
         st = scene.tangents / np.linalg.norm(scene.tangents, axis=1, keepdims=True)
-        ns = len(sp)
-        ra, bb = np.repeat(refs, ns), np.tile(np.arange(ns), len(refs))
+        ns = len(partners)
+        ra, bb = np.repeat(refs, ns), np.tile(partners, len(refs))
         keep = ra != bb
         ra, bb = ra[keep], bb[keep]
         dist, c1, ang, n = _angles(sp, st, ra, bb)

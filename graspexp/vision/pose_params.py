@@ -26,13 +26,14 @@ class PoseParams:
     model_floor_band: float = 0.008
     # The hypothesis search (hypotheses.HypothesisSearch): point-pair voting over SO(3)
     # (pair_features.PairFeatures), then a 6-D ICP and the scores.
-    ppf_voxel: float = 0.010  # the model's descriptors in the pair table: one per voxel (m)
+    ppf_voxel: float = 0.014  # the model's descriptors in the pair table: one per voxel (m)
     ppf_min_distance: float = 0.015  # shortest pair (m)
     ppf_min_angle_deg: float = 15.0  # the reference tangent at least this far off the pair
     ppf_distance_step: float = 0.008  # feature bins (m, degrees)
     ppf_angle_step_deg: float = 10.0
     ppf_angle_bins: int = 30  # bins of the rotation about the reference tangent
     ppf_refs: int = 40  # scene reference descriptors (an even subset)
+    ppf_partners: int = 150  # the scene descriptors each reference pairs with (an even subset)
     ppf_peaks: int = 3  # accumulator peaks per scene reference
     ppf_cluster_distance: float = 0.02  # pose clustering (m, degrees)
     ppf_cluster_angle_deg: float = 20.0
