@@ -25,8 +25,8 @@ def exp_so3(w: np.ndarray) -> np.ndarray:
 def visible(est, view: int, at_most: int | None = None) -> tuple[np.ndarray, cKDTree]:
     """Indices of the model descriptors seen in acquisition view `view` and their tree (an even
     subset of at most `at_most` of them where given)."""
-    vm, model = est.vm, est.visible.model
-    idx = np.flatnonzero(vm.visible[:, view])
+    model = est.visible.model
+    idx = np.flatnonzero(est.visible.seen[:, view])
     if len(idx) < 3:
         idx = np.arange(len(model))
     if at_most is not None and len(idx) > at_most:
@@ -34,18 +34,28 @@ def visible(est, view: int, at_most: int | None = None) -> tuple[np.ndarray, cKD
     return idx, cKDTree(model.positions[idx])
 
 
+def off_floor(est, idx: np.ndarray, rot: np.ndarray, tr: np.ndarray) -> np.ndarray:
+    """(k,) bool: of the model descriptors idx, those above `model_floor_band` at the pose."""
+    return (est.visible.model.positions[idx] @ rot.T + tr)[:, 2] > est.params.model_floor_band
+
+
 def expected(est, idx: np.ndarray, rot: np.ndarray, tr: np.ndarray) -> np.ndarray:
-    """(k,) bool: of the visible descriptors idx, those stereo can triangulate (their image
-    direction is at least `min_row_angle_deg` from the epipolar rows)."""
+    """(k,) bool: of the visible descriptors idx, those the rig can triangulate (their image
+    direction is at least `min_row_angle_deg` from the epipolar rows of one of its pairs)."""
     model = est.visible.model
-    rrot, centre = est.stereo.rect_to_world
-    p = (model.positions[idx] @ rot.T + tr - centre) @ rrot
-    t = model.tangents[idx] @ rot.T @ rrot
-    z = np.maximum(p[:, 2:3], 1e-6)
-    du = t[:, :2] / z - p[:, :2] * t[:, 2:3] / z**2
-    n = np.linalg.norm(du, axis=1)
-    sin_row = np.abs(du[:, 1]) / np.maximum(n, 1e-12)
-    return (n > 1e-9) & (sin_row > np.sin(np.radians(est.params.min_row_angle_deg)))
+    out = np.zeros(len(idx), bool)
+    for stereo in (est.stereo, est.visible.vertical):
+        if stereo is None:
+            continue
+        rrot, centre = stereo.rect_to_world
+        p = (model.positions[idx] @ rot.T + tr - centre) @ rrot
+        t = model.tangents[idx] @ rot.T @ rrot
+        z = np.maximum(p[:, 2:3], 1e-6)
+        du = t[:, :2] / z - p[:, :2] * t[:, 2:3] / z**2
+        n = np.linalg.norm(du, axis=1)
+        sin_row = np.abs(du[:, 1]) / np.maximum(n, 1e-12)
+        out |= (n > 1e-9) & (sin_row > np.sin(np.radians(est.params.min_row_angle_deg)))
+    return out
 
 
 def score3d(est, rot, tr, scene, scene_tree: cKDTree):
@@ -53,6 +63,7 @@ def score3d(est, rot, tr, scene, scene_tree: cKDTree):
     p = est.params
     inl, _mi, _d = est.visible.match(rot, tr, scene, p.inlier_distance * 1.25)
     idx, _tree = visible(est, est.visible.view(rot, tr))
+    idx = idx[off_floor(est, idx, rot, tr)]
     exp = idx[expected(est, idx, rot, tr)]
     if len(exp) == 0:
         return inl, float(inl.mean()), 0.0
@@ -97,7 +108,7 @@ def normal_2d(est, rot, tr, images, cap: float, c: np.ndarray):
     for cam in (0, 1):
         uv = images.pixels(xr, cam)
         rg = images.sample(cam, uv)  # (n, 3): dt, d/du, d/dv
-        ok = rg[:, 0] < cap
+        ok = (rg[:, 0] < cap) & (m[:, 2] > est.params.model_floor_band)
         r, gu, gv = rg[ok, 0], rg[ok, 1], rg[ok, 2]
         x = xr[ok, 0] - (images.baseline if cam == 1 else 0.0)
         y, z = xr[ok, 1], np.maximum(xr[ok, 2], 1e-6)
@@ -138,12 +149,13 @@ def yaw_search(est, rot, tr, images):
         valid = np.zeros(pad.shape, bool)
         for k, i in enumerate(sets):
             pad[k, : len(i)], valid[k, : len(i)] = i, True
-        return se3.rotate_each(rots, vis.model.positions[pad]) + trs[:, None], valid
+        mw = se3.rotate_each(rots, vis.model.positions[pad]) + trs[:, None]
+        return mw, valid & (mw[..., 2] > p.model_floor_band)
 
     mw, valid = padded(p.yaw_search_points)
     dd = images.distances(mw.reshape(-1, 3)).reshape(*valid.shape, 2)
     g = np.exp(-0.5 * (dd / p.coarse_sigma_px) ** 2)
-    fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * valid.sum(1))
+    fwd = (g * valid[..., None]).sum(axis=(1, 2)) / (2 * np.maximum(valid.sum(1), 1))
     top = np.argsort(-fwd, kind="stable")[: p.yaw_search_explained]
     mw, valid = padded(None)
     score = np.zeros(len(steps))

@@ -219,3 +219,24 @@ def test_no_import_cycle_between_graspexp_modules():
     for name in sorted(graph):
         if name not in state:
             visit(name, [name])
+
+
+def test_no_resting_pose_prior_on_the_perception_path():
+    """Perception works from the images and the visual model alone: no module of vision/
+    imports the mesh's resting poses (graspexp/stable_poses.py), and importing perception and
+    the trial (which runs it) does not load them."""
+    import subprocess
+    import sys
+
+    for rel in (f"vision/{p.name}" for p in (PACKAGE / "vision").glob("*.py")):
+        tree = ast.parse((PACKAGE / rel).read_text())
+        names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names} | {
+            n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+        }
+        assert "graspexp.stable_poses" not in names, rel
+    code = (
+        "import sys, graspexp.vision.perception, graspexp.trial; "
+        "sys.exit('graspexp.stable_poses' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=PACKAGE.parent, timeout=120)
+    assert done.returncode == 0

@@ -1,5 +1,6 @@
-"""Vision: 6-D pose estimation of the three objects on the platform, failure without the object,
-errors up to symmetries, the view-aware model, the perceive summary."""
+"""Vision: 6-D pose estimation of the three objects on the platform (resting, and tilted as when
+held or leaning: no resting-pose prior), failure without the object, errors up to symmetries,
+the whole-sphere view-aware model, the pair-feature votes, the perceive summary."""
 
 import importlib
 from dataclasses import replace
@@ -11,7 +12,8 @@ from scipy.spatial import cKDTree
 
 from graspexp import se3
 from graspexp.perceive import summarize
-from graspexp.vision.hypotheses import _peak_bins
+from graspexp.stable_poses import stable_poses  # the test places objects: the supervisor's side
+from graspexp.vision.descriptors import Descriptors
 from graspexp.vision.pose import pose_error
 
 # graspexp sets MUJOCO_GL=egl on import: mujoco must come after it.
@@ -53,7 +55,7 @@ def _rest(scene, supervisor, stable_pose, yaw, xy):
 
 def test_pose_estimation_recovers_resting_poses(setup):
     obj, scene, supervisor, perception = setup
-    stable = perception.estimator.vm.stable
+    stable = stable_poses(obj)
     rng = np.random.default_rng(7)
     cases = [(0, 0.4, (0.40, 0.08)), (0, 2.5, (0.52, -0.12)), (1, 4.0, (0.47, 0.02))]
     errors = []
@@ -67,6 +69,62 @@ def test_pose_estimation_recovers_resting_poses(setup):
     pos, rot = np.array(errors).T
     assert np.median(pos) <= MAX_POSITION and np.median(rot) <= MAX_ROTATION, errors
     assert np.all(pos < 2 * MAX_POSITION) and np.all(rot < 2 * MAX_ROTATION), errors
+
+
+def _held(scene, rest, tilt_axis, tilt_deg: float, yaw: float, xy, clearance: float = 0.01):
+    """A pose no resting pose gives: a resting pose turned by tilt_deg about the horizontal
+    tilt_axis and by yaw about the vertical, at xy (m), its lowest hull vertex `clearance` m
+    above the floor (held there, as in the gripper or leaning on something)."""
+    axis = np.asarray(tilt_axis, float) / np.linalg.norm(tilt_axis)
+    q = se3.quat_mul(se3.axis_angle_to_quat(axis, np.radians(tilt_deg)), rest.quaternion)
+    q = se3.quat_mul(se3.axis_angle_to_quat(np.array([0.0, 0.0, 1.0]), yaw), q)
+    verts = np.vstack([h.vertices for h in scene.obj.hulls]) @ se3.quat_to_matrix(q).T
+    pose = se3.Pose(np.array([xy[0], xy[1], clearance - verts[:, 2].min()]), q)
+    scene.set_object_pose(pose)
+    mujoco.mj_forward(scene.model, scene.data)
+    return scene.object_pose()
+
+
+def test_pose_estimation_recovers_tilted_poses(setup):
+    """Tilted 25-40 degrees off a resting pose (no resting pose of the mesh, which the search
+    never sees), the object's pose is found within the resting poses' tolerances."""
+    obj, scene, _supervisor, perception = setup
+    rest = stable_poses(obj)[0][0]
+    rng = np.random.default_rng(11)
+    cases = [((1.0, 0.0, 0.0), 30.0, 0.5, (0.42, 0.05)), ((0.0, 1.0, 0.0), -25.0, 2.0,
+             (0.50, -0.08)), ((1.0, 1.0, 0.0), 40.0, 4.0, (0.46, 0.0))]  # fmt: skip
+    for axis, tilt, yaw, xy in cases:
+        truth = _held(scene, rest, axis, tilt, yaw, xy)
+        est = perception.estimate(rng=rng)
+        assert est.ok, (axis, tilt, est.reason)
+        ep, er = pose_error(est.pose, truth, obj.symmetries)
+        assert ep < 2 * MAX_POSITION and er < 2 * MAX_ROTATION, (axis, tilt, ep, np.degrees(er))
+
+
+def test_pair_votes_find_any_rotation_of_the_model(setup):
+    """The pair-feature votes alone, on the model's own descriptors seen from a random view,
+    turned by a random rotation (any of SO(3)), with 1.5 mm noise and random tangent signs:
+    one of the three pose clusters with most votes lies within 15 mm and 10 degrees (up to
+    the object's symmetries)."""
+    obj, _scene, _supervisor, perception = setup
+    est = perception.estimator
+    vm, pairs = est.vm, est.search.pairs
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        q = se3.random_quaternions(1, rng)[0]
+        rot, t = se3.quat_to_matrix(q), np.array([0.45, 0.0, 0.1])
+        idx = np.flatnonzero(vm.visible[:, rng.integers(vm.visible.shape[1])])
+        d = vm.descriptors.select(np.sort(rng.choice(idx, min(250, len(idx)), replace=False)))
+        sign = rng.choice([-1.0, 1.0], (len(d), 1))
+        noise = rng.normal(0.0, 0.0015, d.positions.shape)
+        scene = Descriptors(d.positions @ rot.T + t + noise, sign * (d.tangents @ rot.T), d.colours)
+        n = len(scene)
+        refs = np.unique(np.linspace(0, n - 1, 40).astype(int))
+        r, tr, votes = pairs.vote(scene, refs, np.arange(n))
+        assert np.all(np.diff(votes) <= 0)
+        errs = [pose_error(se3.Pose(tr[k], se3.matrix_to_quat(r[k])), se3.Pose(t, q),
+                           obj.symmetries) for k in range(min(3, len(r)))]  # fmt: skip
+        assert any(e[0] < 0.015 and e[1] < np.radians(10.0) for e in errs), errs
 
 
 def test_view_without_the_object_reports_failure(setup):
@@ -121,9 +179,9 @@ def test_summary_counts_failures_and_percentiles():
 @pytest.mark.parametrize("with_images", [True, False])
 def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images):
     """The kept hypotheses refined and scored together end where each refined alone ends."""
-    _obj, scene, supervisor, perception = setup
+    obj, scene, supervisor, perception = setup
     est = perception.estimator
-    _rest(scene, supervisor, est.vm.stable[0][0], 1.0, np.array([0.45, 0.03]))
+    _rest(scene, supervisor, stable_poses(obj)[0][0], 1.0, np.array([0.45, 0.03]))
     view, _t = perception.look()
     near, images = est.prepare(view.descriptors, view.edges, np.random.default_rng(0))
     images = images if with_images else None
@@ -145,21 +203,11 @@ def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images)
         fe1 = 1.0
         if images is not None:
             idx = est.visible_descriptors(se3.Pose(t1, se3.matrix_to_quat(r1))).positions
-            d = images.distances(idx @ r1.T + t1)
+            mw = idx @ r1.T + t1
+            d = images.distances(mw[mw[:, 2] > est.params.model_floor_band])
             fe1 = np.mean(np.all(d <= est.params.edge_tolerance_px, axis=1))
         assert fe[k] == pytest.approx(fe1)
     assert np.all((score >= 0) & (score <= fs * fm * fe + 1e-12)) and score[0] > 0
-
-
-def test_peak_bins_is_the_dense_histograms_argmax():
-    rng = np.random.default_rng(7)
-    for _ in range(200):
-        h, bins = int(rng.integers(1, 12)), int(rng.integers(1, 40))
-        k = int(rng.integers(0, 150))
-        # few distinct bins per histogram, so that equal counts (ties) are common
-        flat = rng.integers(0, h, k) * bins + rng.integers(0, min(bins, 5), k)
-        dense = np.bincount(flat, minlength=h * bins).reshape(h, bins)
-        assert np.array_equal(_peak_bins(flat, h, bins), np.argmax(dense, axis=1))
 
 
 def test_stacked_tree_finds_the_nearest_visible_descriptor(setup):
@@ -187,7 +235,7 @@ def test_a_pushed_object_is_tracked_from_the_prior_and_a_wrong_prior_falls_back(
     full search; a prior far from the object, or one that scored much better than anything
     the new view can give, is not taken, and the full search still finds the pose."""
     obj, scene, supervisor, perception = setup
-    stable = perception.estimator.vm.stable
+    stable = stable_poses(obj)
     truth0 = _rest(scene, supervisor, stable[0][0], 1.0, np.array([0.45, 0.05]))
     e0 = perception.estimate(rng=np.random.default_rng(0))
     assert e0.ok and not e0.tracked
@@ -231,7 +279,7 @@ def test_the_yaw_search_turns_a_round_object_about_its_axis(setup):
     if obj.name == "knife":
         pytest.skip("the knife is not round about its frame's origin")
     est = perception.estimator
-    truth = _rest(scene, supervisor, est.vm.stable[0][0], 2.0, np.array([0.45, -0.10]))
+    truth = _rest(scene, supervisor, stable_poses(obj)[0][0], 2.0, np.array([0.45, -0.10]))
     view, _t = perception.look()
     _near, images = est.prepare(view.descriptors, view.edges, np.random.default_rng(0))
     off = np.radians(6.0)

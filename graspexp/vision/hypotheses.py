@@ -5,8 +5,11 @@ from the data; the only scene knowledge is the floor (z = 0), which the object c
 
 1. Votes (pair_features.PairFeatures): an even subset of `ppf_refs` scene descriptors, each
    paired with an even subset of `ppf_partners` scene descriptors near the object, vote for
-   model correspondences and a rotation about their tangent; the `ppf_candidates` pose clusters with most votes go on.
-2. A 6-D point-to-line ICP (refinement.Refinement.icp) over `coarse_gates` against each
+   model correspondences and a rotation about their tangent; the `ppf_candidates` pose
+   clusters with most votes go on.
+2. A translation ICP (refinement.Refinement.shift, `coarse_shift_gates`: the votes' poses
+   can be a voxel of the pair table off along an edge), then a 6-D point-to-line ICP
+   (refinement.Refinement.icp) over `coarse_gates` against each
    pose's visible model (visible.VisibleModel: the view of the whole-sphere model nearest to
    the rig's direction). fs: the fraction of the scene descriptors explained.
 3. The floor: a pose that puts the model (more than a fraction `floor_outliers` of it) more
@@ -112,6 +115,7 @@ class HypothesisSearch:
         rot, tr = self.candidates(scene)
         if len(rot) == 0:
             return np.zeros(0), np.zeros((0, 3, 3)), np.zeros((0, 3))
+        tr = self.refinement.shift(rot, tr, scene, p.coarse_shift_gates)
         rot, tr = self.refinement.icp(rot, tr, scene, p.coarse_gates)
         fs = self.visible.match_batch(rot, tr, scene, p.inlier_distance * 1.25)[0].mean(1)
         fs = fs * self.above_floor(rot, tr)  # under the floor: scores 0

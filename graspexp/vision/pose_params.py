@@ -21,6 +21,8 @@ class PoseParams:
     # Matching a scene descriptor to the visible model, and what stereo can triangulate.
     max_tangent_deg: float = 35.0
     min_row_angle_deg: float = 20.0
+    # A view of the model sees what the acquisition views within this angle saw (visible.py).
+    visibility_spread_deg: float = 20.0
     # Model descriptors lower than this (m, world) at a pose are not expected in the images:
     # the scene's floor removal takes the edges where the object meets the floor.
     model_floor_band: float = 0.008
@@ -34,14 +36,15 @@ class PoseParams:
     ppf_angle_bins: int = 30  # bins of the rotation about the reference tangent
     ppf_refs: int = 40  # scene reference descriptors (an even subset)
     ppf_partners: int = 150  # the scene descriptors each reference pairs with (an even subset)
-    ppf_peaks: int = 3  # accumulator peaks per scene reference
+    ppf_peaks: int = 8  # accumulator peaks per scene reference
     ppf_cluster_distance: float = 0.02  # pose clustering (m, degrees)
     ppf_cluster_angle_deg: float = 20.0
     ppf_clusters: int = 200  # at most this many clusters are formed
-    ppf_candidates: int = 48  # clusters (most votes first) that go on to the ICP and scores
+    ppf_candidates: int = 80  # clusters (most votes first) that go on to the ICP and scores
     floor_penetration: float = 0.01  # m: a pose with the model further below z = 0 scores 0,
     floor_outliers: float = 0.03  # unless at most this fraction of it is (strays of the model)
-    coarse_gates: tuple[float, ...] = (0.025, 0.015, 0.010, 0.006)  # the 6-D ICP's gates (m)
+    coarse_shift_gates: tuple[float, ...] = (0.03, 0.02, 0.015)  # translation ICP's gates (m)
+    coarse_gates: tuple[float, ...] = (0.015, 0.010, 0.006)  # then the 6-D ICP's gates (m)
     keep: int = 6
     nms_distance: float = 0.01
     nms_angle_deg: float = 15.0

@@ -66,6 +66,21 @@ class Refinement:
         moved poses (rot (H, 3, 3), tr (H, 3)); a pose with fewer than 6 matches stops."""
         return self.gauss_newton(rot.copy(), tr.copy(), scene, None, [(g, None) for g in gates])
 
+    def shift(self, rot: np.ndarray, tr: np.ndarray, scene: Descriptors, gates):
+        """Translation-only ICP of H poses over `gates` (m): each step moves a pose by the
+        mean offset of the scene descriptors matched (within the gate and `max_tangent_deg`)
+        to its visible model; a pose with fewer than 3 matches stays. Returns tr (H, 3)."""
+        vis = self.visible
+        tr = tr.copy()
+        for gate in gates:
+            sel, mi = vis.match_batch(rot, tr, scene, gate)
+            m = se3.rotate_each(rot, vis.model.positions[mi]) + tr[:, None]
+            n = sel.sum(1)
+            off = np.einsum("hs,hsk->hk", sel, scene.positions[None] - m)
+            move = n >= 3
+            tr[move] += off[move] / n[move, None]
+        return tr
+
     def gauss_newton(self, rot, tr, scene: Descriptors, images, steps):
         """Gauss-Newton steps [(gate m, 2-D cap px or None), ...] of H poses (moved in place
         and returned); without a cap (3-D only) a pose with fewer than 6 matches stops."""
