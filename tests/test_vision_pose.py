@@ -86,13 +86,14 @@ def _held(scene, rest, tilt_axis, tilt_deg: float, yaw: float, xy, clearance: fl
 
 
 def test_pose_estimation_recovers_tilted_poses(setup):
-    """Tilted 25-40 degrees off a resting pose (no resting pose of the mesh, which the search
-    never sees), the object's pose is found within the resting poses' tolerances."""
+    """Tilted 25-90 degrees off a resting pose and held 1 cm above the floor (no resting pose
+    of the mesh, which the search never sees), the object's pose is found within the resting
+    poses' tolerances."""
     obj, scene, _supervisor, perception = setup
     rest = stable_poses(obj)[0][0]
     rng = np.random.default_rng(11)
     cases = [((1.0, 0.0, 0.0), 30.0, 0.5, (0.42, 0.05)), ((0.0, 1.0, 0.0), -25.0, 2.0,
-             (0.50, -0.08)), ((1.0, 1.0, 0.0), 40.0, 4.0, (0.46, 0.0))]  # fmt: skip
+             (0.50, -0.08)), ((0.0, 1.0, 0.0), 90.0, 3.0, (0.40, -0.05))]  # fmt: skip
     for axis, tilt, yaw, xy in cases:
         truth = _held(scene, rest, axis, tilt, yaw, xy)
         est = perception.estimate(rng=rng)
@@ -205,7 +206,8 @@ def test_batched_refinement_matches_one_hypothesis_at_a_time(setup, with_images)
             idx = est.visible_descriptors(se3.Pose(t1, se3.matrix_to_quat(r1))).positions
             mw = idx @ r1.T + t1
             d = images.distances(mw[mw[:, 2] > est.params.model_floor_band])
-            fe1 = np.mean(np.all(d <= est.params.edge_tolerance_px, axis=1))
+            on = np.all(d <= est.params.edge_tolerance_px, axis=1)
+            fe1 = float(np.mean(on)) if len(on) else 0.0
         assert fe[k] == pytest.approx(fe1)
     assert np.all((score >= 0) & (score <= fs * fm * fe + 1e-12)) and score[0] > 0
 

@@ -19,9 +19,11 @@ One call for the experiment (objects.ObjectModel `obj`, scene.Scene `scene`)::
 Modules: camera (render, calibration, rectification), edges (2-D edges on the colour
 gradient, EdgeParams), bilinear (sub-pixel sampling), stereo_edges (epipolar matching,
 triangulation, extract_descriptors), descriptors (the Descriptors value type and its files,
-voxel pooling, floor removal), model (the accumulated model and the view-aware model of resting
-poses), pose (PoseEstimator, pose_error) with its settings (pose_params) and stages: visible
-(the model seen from a pose), hypotheses (the coarse search), refinement (yaw search,
+voxel pooling, floor removal), rig (the two pairs of the L-shaped trinocular rig, pooled),
+model (the accumulated model and the view-aware model over the whole view sphere), pose
+(PoseEstimator, pose_error) with its settings (pose_params) and stages: visible (the model
+seen from a pose), hypotheses (the coarse search over SO(3), with pair_features' votes),
+refinement (yaw search,
 Gauss-Newton), judge (scores, failure tests) and edge_images (the 2-D edges' distance
 transforms); initial (edge grasps), perception (the entry point), pictures (Figures 7 and 11,
 overlays) and testscene (a small world for tests). The `graspexp perceive` command,

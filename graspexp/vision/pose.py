@@ -1,25 +1,25 @@
-"""6-D pose of the object from one stereo view (paper §5), with a view-aware model.
+"""6-D pose of the object from one view of the rig (paper §5), with a view-aware model.
 
-Input: the scene's 3-D edge descriptors (world frame) and, optionally, the 2-D edge masks of the
-rectified pair (stereo_edges.StereoEdges); prior knowledge: the object's view-aware model
-(model.ViewModel: descriptors in the object frame, which of them each acquisition view sees,
-and the object's resting poses). Nothing here reads the simulator's state.
+Input: the scene's 3-D edge descriptors (world frame, both pairs of the rig: vision/rig.py)
+and, optionally, the 2-D edge masks of the rectified left-right pair (stereo_edges.StereoEdges);
+prior knowledge: the object's view-aware model (model.ViewModel: descriptors in the object
+frame and which of them each of its views over the whole view sphere sees) and the floor
+(z = 0, which the object is above). No resting pose and no other orientation prior: the
+object may lie, lean on a handle or hang in the gripper. Nothing here reads the simulator's
+state.
 
 1. Scene descriptors on the floor or outside the workspace are dropped; the densest cluster
    within the object's radius is kept.
-2. Hypotheses (hypotheses.HypothesisSearch): each resting pose x `yaw_steps` yaws, placed by
-   a translation vote and a translation ICP, and scored. Each hypothesis uses only the model
-   descriptors seen from its viewing direction (visible.VisibleModel: the direction of the
-   rig in the object frame picks the nearest acquisition view): a pan face up shows the
-   inner rim and bottom edges, face down the outer bottom edge, so a flipped pose can no
-   longer borrow the edges of the other side. Score = (fraction of scene descriptors
-   explained) x (fraction of expected model descriptors found), where "expected" leaves out
-   the edges running along the epipolar rows, which stereo cannot triangulate, x the 2-D
-   edge agreement. Cheap scores prune before costly ones: the translation ICP goes on with
-   the hypotheses with most matches after its first step, only the best by the 3-D score are
-   scored against the 2-D edges, and the yaw search of step 3 counts the image edges
-   explained only for each hypothesis' best turns (ranked by the soft edge agreement of an
-   even subset of the visible model, `yaw_search_points`).
+2. Hypotheses (hypotheses.HypothesisSearch): point-pair votes of the scene descriptors for
+   poses anywhere in SO(3) (pair_features.PairFeatures), a translation then a 6-D ICP, and
+   the scores. Each pose uses only the model descriptors seen from its viewing direction
+   (visible.VisibleModel: the direction of the rig in the object frame picks the nearest
+   view of the sphere): a pan face up shows the inner rim and bottom edges, face down the
+   outer bottom edge, so a flipped pose cannot borrow the edges of the other side; model
+   edges where the object meets the floor are not expected (the scene's floor removal takes
+   them). Score = (fraction of scene descriptors explained) x (fraction of expected model
+   descriptors found), where "expected" leaves out the edges running along the epipolar
+   rows of both of the rig's pairs, x the 2-D edge agreement x the image edges explained.
 3. Refinement of the best few (refinement.Refinement): a yaw search by the 2-D edges, then
    6-D Gauss-Newton on point-to-line residuals (scene point to the model edge through its
    match, Huber), then jointly with the 2-D chamfer residuals: the visible model descriptors

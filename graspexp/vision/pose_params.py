@@ -21,8 +21,6 @@ class PoseParams:
     # Matching a scene descriptor to the visible model, and what stereo can triangulate.
     max_tangent_deg: float = 35.0
     min_row_angle_deg: float = 20.0
-    # A view of the model sees what the acquisition views within this angle saw (visible.py).
-    visibility_spread_deg: float = 20.0
     # Model descriptors lower than this (m, world) at a pose are not expected in the images:
     # the scene's floor removal takes the edges where the object meets the floor.
     model_floor_band: float = 0.008
@@ -44,7 +42,9 @@ class PoseParams:
     floor_penetration: float = 0.01  # m: a pose with the model further below z = 0 scores 0,
     floor_outliers: float = 0.03  # unless at most this fraction of it is (strays of the model)
     coarse_shift_gates: tuple[float, ...] = (0.03, 0.02, 0.015)  # translation ICP's gates (m)
-    coarse_gates: tuple[float, ...] = (0.015, 0.010, 0.006)  # then the 6-D ICP's gates (m)
+    # then the 6-D ICP's gates (m): from a vote's pose a tilt of 10 degrees moves a rim 0.1 m
+    # out by 17 mm, which shrinking gates follow.
+    coarse_gates: tuple[float, ...] = (0.025, 0.02, 0.015, 0.012, 0.01, 0.008, 0.006)
     keep: int = 6
     nms_distance: float = 0.01
     nms_angle_deg: float = 15.0

@@ -39,9 +39,8 @@ class VisibleModel:
     (`max_tangent_deg`) and the row angle of `expected`.
     Attributes: model (the descriptors), rig (3,) the rig's centre (world), radius (m) the
     largest distance of a model descriptor from the object frame's origin, seen (M, V) bool:
-    the descriptors each view sees (seen in an acquisition view within
-    `visibility_spread_deg`), dense: the same, the whole model for a view that sees fewer
-    than 3.
+    the descriptors each view sees, dense: the same, the whole model for a view that sees
+    fewer than 3.
     """
 
     def __init__(
@@ -60,11 +59,7 @@ class VisibleModel:
         self.radius = float(np.max(np.linalg.norm(self.model.positions, axis=1)))
         self.cos_gate = np.cos(np.radians(params.max_tangent_deg))
         self._trees: dict[int, tuple[np.ndarray, cKDTree]] = {}
-        # A view sees what any acquisition view within `visibility_spread_deg` of it saw: one
-        # render decides a faint edge by its shading (the lights are the world's, the view's
-        # roll is one of many), and self-occlusion changes slowly with the direction.
-        near = vm.view_dirs @ vm.view_dirs.T > np.cos(np.radians(params.visibility_spread_deg))
-        self.seen = (vm.visible.astype(np.int32) @ near.astype(np.int32)) > 0  # (M, V)
+        self.seen = vm.visible  # (M, V)
         few = self.seen.sum(axis=0) < 3  # views that see almost nothing use the whole model
         self.dense = self.seen | few[None, :]
         # Every view's dense visible model in one tree, view v's copy moved by v x spacing
