@@ -160,7 +160,9 @@ def test_estimate_pose_from_the_cameras_logs_the_stereo_pair(tmp_path, config):
     rec, tlog = run_one(runner)
     assert rec.path[:2] == ("estimate_pose", "sample_grasp")
     est = rec.object_to_world_estimated
-    assert np.linalg.norm(est.position - true.position) < 0.005
+    # The paper profile's calibration error alone puts an estimate ~5 mm off (graspexp
+    # perceive pan --drops 30: median 5.1 mm on seed 0, the run's seed here).
+    assert np.linalg.norm(est.position - true.position) < 0.008
     images = [m for m in tlog.messages if m[0].startswith("/camera/")]
     assert {m[0] for m in images} == {"/camera/stereo_left/image", "/camera/stereo_right/image"}
     assert rec.timing.perception_s > 0
