@@ -344,14 +344,15 @@ class GraspTrials:
         ctx.timing["physics_s"] += time.perf_counter() - t
         ctx.object_true = self.supervisor.object_pose()  # for the record
         t = time.perf_counter()
-        images = self.perception.capture(self.scene.data, ctx.rng)
-        left, right = images[0], images[1]
+        left, right = self.perception.capture(self.scene.data, ctx.rng, top=False)
         seen, b = self._seen, self._block
         if seen is not None and _unchanged(seen[0], left, b) and _unchanged(seen[1], right, b):
             est = seen[2]
             ctx.perception = {"unchanged_scene": True}
         else:  # the standing estimate, if any, is tried first (a push moves little)
-            view = self.perception.view(*images)
+            # The top camera only when the pair shows a change (it sees the same scene).
+            top = self.perception.capture_top(self.scene.data, ctx.rng)
+            view = self.perception.view(left, right, *top)
             prior = seen[2] if seen is not None and self.cfg.perception.track else None
             est = self.perception.estimate_view(view, ctx.rng, prior)
             if est.tracked:

@@ -295,7 +295,13 @@ class StereoCamera:
         pair = self.render(data)
         if self.top is None:
             return pair
-        return (*pair, self._render_one(data, self.top, False))
+        return (*pair, self.render_top(data))
+
+    def render_top(self, data: mujoco.MjData) -> np.ndarray:
+        """The top camera's RGB image (height, width, 3) uint8 (the rig must have one)."""
+        if self.top is None:
+            raise GraspexpError("the rig has no top camera")
+        return self._render_one(data, self.top, False)
 
     def render_depth(self, data: mujoco.MjData, camera: int = 0) -> np.ndarray:
         """Depth (metres along the optical axis) (height, width) float32 of camera 0 (left)

@@ -9,9 +9,11 @@ from the data; the only scene knowledge is the floor (z = 0), which the object c
    clusters with most votes go on.
 2. A translation ICP (refinement.Refinement.shift, `coarse_shift_gates`: the votes' poses
    can be a voxel of the pair table off along an edge), then a 6-D point-to-line ICP
-   (refinement.Refinement.icp) over `coarse_gates` against each
-   pose's visible model (visible.VisibleModel: the view of the whole-sphere model nearest to
-   the rig's direction). fs: the fraction of the scene descriptors explained.
+   (refinement.Refinement.icp) over `coarse_gates` against each pose's visible model
+   (visible.VisibleModel: the view of the whole-sphere model nearest to the rig's direction),
+   both on an even subset of at most `coarse_scene` scene descriptors; after the first
+   `coarse_icp_prune_after` gates only the `coarse_icp_keep` with most matches go on. fs: the
+   fraction of that subset explained.
 3. The floor: a pose that puts the model (more than a fraction `floor_outliers` of it) more
    than `floor_penetration` below z = 0 scores 0.
 4. Each is turned by the yaw of `coarse_yaw_offsets_deg` (about its model centroid) that best
@@ -115,9 +117,18 @@ class HypothesisSearch:
         rot, tr = self.candidates(scene)
         if len(rot) == 0:
             return np.zeros(0), np.zeros((0, 3, 3)), np.zeros((0, 3))
-        tr = self.refinement.shift(rot, tr, scene, p.coarse_shift_gates)
-        rot, tr = self.refinement.icp(rot, tr, scene, p.coarse_gates)
-        fs = self.visible.match_batch(rot, tr, scene, p.inlier_distance * 1.25)[0].mean(1)
+        sub = scene
+        if len(scene) > p.coarse_scene:
+            sub = scene.select(np.linspace(0, len(scene) - 1, p.coarse_scene).astype(int))
+        tr = self.refinement.shift(rot, tr, sub, p.coarse_shift_gates)
+        k = p.coarse_icp_prune_after
+        rot, tr = self.refinement.icp(rot, tr, sub, p.coarse_gates[:k])
+        if len(rot) > p.coarse_icp_keep:  # those with most matches at the last gate go on
+            n = self.visible.match_batch(rot, tr, sub, p.coarse_gates[k - 1])[0].sum(1)
+            on = np.sort(np.argsort(-n, kind="stable")[: p.coarse_icp_keep])
+            rot, tr = rot[on], tr[on]
+        rot, tr = self.refinement.icp(rot, tr, sub, p.coarse_gates[k:])
+        fs = self.visible.match_batch(rot, tr, sub, p.inlier_distance * 1.25)[0].mean(1)
         fs = fs * self.above_floor(rot, tr)  # under the floor: scores 0
         m, mt, w = self._coarse_model(rot, tr)
         mw = m + tr[:, None]

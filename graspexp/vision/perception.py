@@ -122,17 +122,35 @@ class Perception:
         return self._calibration
 
     def capture(
-        self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None
+        self,
+        data: mujoco.MjData | None = None,
+        rng: np.random.Generator | None = None,
+        top: bool = True,
     ) -> tuple[np.ndarray, ...]:
-        """The images (RGB uint8 each: left, right and, on a trinocular rig, top) the cameras
-        take of data (None: the scene's): the renders, with the cameras' noise drawn from rng
-        when the rig has noise."""
-        images = self.camera.render_all(self.data if data is None else data)
+        """The images (RGB uint8 each: left, right and, on a trinocular rig with `top`, top)
+        the cameras take of data (None: the scene's): the renders, with the cameras' noise
+        drawn from rng when the rig has noise."""
+        d = self.data if data is None else data
+        images = self.camera.render_all(d) if top else self.camera.render(d)
         if self.noise is None:
             return images
         if rng is None:
             raise ValueError("a camera with noise needs an rng to take an image")
         return tuple(self.noise.apply(img, rng) for img in images)
+
+    def capture_top(
+        self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None
+    ) -> tuple[np.ndarray, ...]:
+        """The top camera's image alone, as a 1-tuple (empty without a top camera), taken as
+        `capture` takes its images: for a caller that looked at the pair first."""
+        if self.camera.top is None:
+            return ()
+        img = self.camera.render_top(self.data if data is None else data)
+        if self.noise is None:
+            return (img,)
+        if rng is None:
+            raise ValueError("a camera with noise needs an rng to take an image")
+        return (self.noise.apply(img, rng),)
 
     def look(
         self, data: mujoco.MjData | None = None, rng: np.random.Generator | None = None

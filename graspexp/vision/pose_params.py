@@ -41,6 +41,9 @@ class PoseParams:
     ppf_candidates: int = 80  # clusters (most votes first) that go on to the ICP and scores
     floor_penetration: float = 0.01  # m: a pose with the model further below z = 0 scores 0,
     floor_outliers: float = 0.03  # unless at most this fraction of it is (strays of the model)
+    coarse_scene: int = 120  # scene descriptors (an even subset) of the coarse ICP and fs
+    coarse_icp_prune_after: int = 3  # 6-D ICP gates, after which only the
+    coarse_icp_keep: int = 32  # poses with most matches go on
     coarse_shift_gates: tuple[float, ...] = (0.03, 0.02, 0.015)  # translation ICP's gates (m)
     # then the 6-D ICP's gates (m): from a vote's pose a tilt of 10 degrees moves a rim 0.1 m
     # out by 17 mm, which shrinking gates follow.
