@@ -108,8 +108,8 @@ ft:
   # sensor cannot tell a closing collision from a squeeze: at 1% false alarms it detects 1 of
   # the 72, at 5% 7; no detection is worth a laxer rate (the 0.5% thresholds, 95.54 N /
   # 6.624 N m, gave 7 closing alarms in a full reproduction, all false).
-  closing_force_threshold_n: 104.55
-  closing_torque_threshold_nm: 6.657
+  closing_force_threshold_n: 107.51
+  closing_torque_threshold_nm: 8.455
   check_every: 1           # steps between residual checks (1 = every 2 ms)
   # The controller's low-pass of the residual (first order, at the checks' 500 Hz; graspexp/
   # robot.py): a tenth of the sampling rate, the usual bandwidth of a signal sampled at that

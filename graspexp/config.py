@@ -208,8 +208,8 @@ class FTSection(Frozen):
 
     force_threshold_n: Positive = 26.74
     torque_threshold_nm: Positive = 2.139
-    closing_force_threshold_n: Positive = 104.55
-    closing_torque_threshold_nm: Positive = 6.657
+    closing_force_threshold_n: Positive = 107.51
+    closing_torque_threshold_nm: Positive = 8.455
     check_every: Annotated[int, Field(ge=1, le=50)] = 1
     filter_cutoff_hz: Positive = 50.0
     sensor: FTSensorSection = FTSensorSection()

@@ -21,7 +21,7 @@ floor with the TCP at the foam's surface (the fingertips, the pads' half-height 
 fingertips flat into the foam reads more than most trials' approaches ever do (few end with
 both fingertips that deep), so the sample alone would set the force threshold below it.
 
-`thresholds_of_approach_peaks` sets the thresholds of a false-alarm rate, force and torque
+`rate_thresholds` sets the thresholds of a false-alarm rate, force and torque
 sharing it (as for the closings; graspexp/audit.py): where the measured clean peaks exceed
 each at no more than half the rate (at 1 in 1,000 of up to 2,000 clean approaches, the
 largest: none would alarm); with fewer than 1 / rate clean approaches, at least where a fitted
@@ -185,7 +185,7 @@ def tail_quantile(values: Sequence[float], rate: float, tail_from: float = TAIL_
     return u + float(stats.genpareto.ppf(1.0 - rate / (1.0 - tail_from), xi, 0.0, beta))
 
 
-def thresholds_of_approach_peaks(
+def rate_thresholds(
     peaks: np.ndarray, clean: np.ndarray, false_alarm_rate: float
 ) -> tuple[float, float]:
     """The free-motion thresholds (force N, torque N m) of `false_alarm_rate` on approach peaks
@@ -212,10 +212,10 @@ def free_motion_thresholds(
     peaks: np.ndarray, clean: np.ndarray, pushes: Sequence[SlightPush], false_alarm_rate: float
 ) -> tuple[float, float]:
     """The free-motion thresholds (force N, torque N m): those of `false_alarm_rate` on the
-    trials' approach peaks (n, 2) (`thresholds_of_approach_peaks`), raised where the slight
+    trials' approach peaks (n, 2) (`rate_thresholds`), raised where the slight
     push (`slight_push_peaks`) reads more, so that the rule lets the paper's slight push
     through."""
-    force, torque = thresholds_of_approach_peaks(peaks, clean, false_alarm_rate)
+    force, torque = rate_thresholds(peaks, clean, false_alarm_rate)
     if pushes:
         force = max(force, max(p.peak_force_n for p in pushes))
         torque = max(torque, max(p.peak_torque_nm for p in pushes))

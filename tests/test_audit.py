@@ -177,16 +177,20 @@ def test_interventions_are_counted_by_reason():
 
 def test_the_closing_thresholds_are_the_measured_one_in_a_thousand_ones(platform):
     """configs/platform.yaml's closing thresholds come from the committed measurement
-    (assets/calibration/closing_peaks.json, README there) by the free-motion rule's standard,
-    1 false alarm in 1,000 clean closings (fewer than 1,000 measured: the largest clean peaks),
-    rounded up: no clean closing over them. (The measured reason the closing rule gets no
-    laxer rate: up to 1% false alarms it detects at most 1 of the closings with another
-    contact.)"""
+    (assets/calibration/closing_peaks.json, README there) by the free-motion rule's standard
+    and method, 1 false alarm in 1,000 clean closings (`ft_calibration.rate_thresholds`:
+    fewer than 1,000 measured, so the larger of the largest clean peaks and the fitted tail's
+    quantile), rounded up: no clean closing over them. (The measured reason the closing rule
+    gets no laxer rate: up to 1% false alarms it detects at most 1 of the closings with
+    another contact.)"""
+    from graspexp.ft_calibration import rate_thresholds
+
     data = json.loads(CALIBRATION.read_text())
     peaks = np.column_stack([data["peak_force_n"], data["peak_torque_nm"]])
     clean = np.asarray(data["clean"], bool)
-    assert clean.sum() >= 500
-    force, torque = thresholds_of_peaks(peaks, clean, 0.001)
+    assert 500 <= clean.sum() < 1000
+    force, torque = rate_thresholds(peaks, clean, 0.001)
+    assert force > peaks[clean, 0].max()  # the tail's quantile, beyond the sample
     ft = platform.ft
     assert 0.0 <= ft.closing_force_threshold_n - force < 0.01
     assert 0.0 <= ft.closing_torque_threshold_nm - torque < 0.001

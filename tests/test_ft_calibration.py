@@ -14,9 +14,9 @@ from graspexp.audit import SLIGHT_PUSH_M
 from graspexp.ft_calibration import (
     SlightPush,
     free_motion_thresholds,
+    rate_thresholds,
     slight_push_peaks,
     tail_quantile,
-    thresholds_of_approach_peaks,
 )
 
 CALIBRATION = Path(__file__).parents[1] / "assets" / "calibration" / "approach_peaks.json"
@@ -58,7 +58,7 @@ def test_the_rate_is_shared_between_force_and_torque_on_clean_approaches_only():
     peaks[:100] = 1e3  # collisions: not the clean tail
     # 2,900 clean approaches: a rate of 1e-4 is beyond them, so the fitted tail's, above the
     # largest clean peaks
-    force, torque = thresholds_of_approach_peaks(peaks, clean, 1e-4)
+    force, torque = rate_thresholds(peaks, clean, 1e-4)
     assert force == pytest.approx(tail_quantile(peaks[clean, 0], 5e-5))
     assert torque == pytest.approx(tail_quantile(peaks[clean, 1], 5e-5))
     assert force == pytest.approx(np.log(20000), rel=0.15)
@@ -67,16 +67,16 @@ def test_the_rate_is_shared_between_force_and_torque_on_clean_approaches_only():
     # under the thresholds
     odd = peaks.copy()
     odd[100] = (100.0, 10.0)
-    force, torque = thresholds_of_approach_peaks(odd, clean, 1e-4)
+    force, torque = rate_thresholds(odd, clean, 1e-4)
     assert (force, torque) == (100.0, 10.0)
     # ... and 1e-3 within them: measured, k = floor(2,900 x 0.0005) = 1 over each
-    force, torque = thresholds_of_approach_peaks(peaks, clean, 1e-3)
+    force, torque = rate_thresholds(peaks, clean, 1e-3)
     assert (peaks[clean, 0] > force).sum() == 1 and (peaks[clean, 1] > torque).sum() == 1
     # of 1,500 clean ones (k = 0), the largest: none over either
-    force, torque = thresholds_of_approach_peaks(peaks[:1600], clean[:1600], 1e-3)
+    force, torque = rate_thresholds(peaks[:1600], clean[:1600], 1e-3)
     assert (force, torque) == (peaks[100:1600, 0].max(), peaks[100:1600, 1].max())
     # 1e-2: k = floor(2,900 x 0.005) = 14 clean approaches over each threshold
-    force, torque = thresholds_of_approach_peaks(peaks, clean, 1e-2)
+    force, torque = rate_thresholds(peaks, clean, 1e-2)
     assert (peaks[clean, 0] > force).sum() == 14 and (peaks[clean, 1] > torque).sum() == 14
 
 
