@@ -102,12 +102,13 @@ ft:
   # low-pass) of the 804 closings of the same runs whose approach stayed within the
   # free-motion thresholds (732 with nothing but the pads on the object and the fingers in
   # the foam within the slight push, 72 with another contact; graspexp/audit.py; `graspexp
-  # audit` prints the rates). The free-motion rule's standard, 1 false alarm in 1,000 clean
-  # closings: the largest clean peaks, rounded up. A 100 N squeeze on a sloped surface
-  # presses the object into the floor with tens of newtons, which the sensor reads, so the
-  # sensor cannot tell a closing collision from a squeeze: at 1% false alarms it detects 1 of
-  # the 72, at 5% 7; no detection is worth a laxer rate (the 0.5% thresholds, 95.54 N /
-  # 6.624 N m, gave 7 closing alarms in a full reproduction, all false).
+  # audit` prints the rates). The free-motion rule's standard and method, 1 false alarm in
+  # 1,000 clean closings: fewer were measured, so the larger of the largest clean peaks
+  # (104.55 N, 6.657 N m) and the fitted tail's quantile (107.50 N, 8.455 N m), rounded up.
+  # A 100 N squeeze on a sloped surface presses the object into the floor, which the sensor
+  # reads, so it cannot tell a closing collision from a squeeze: at 1% false alarms it
+  # detects 1 of the 72, at 5% 7; no detection is worth a laxer rate (the 0.5% thresholds,
+  # 95.54 N / 6.624 N m, gave 7 closing alarms in a full reproduction, all false).
   closing_force_threshold_n: 107.51
   closing_torque_threshold_nm: 8.455
   check_every: 1           # steps between residual checks (1 = every 2 ms)

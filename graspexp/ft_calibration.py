@@ -22,7 +22,7 @@ fingertips flat into the foam reads more than most trials' approaches ever do (f
 both fingertips that deep), so the sample alone would set the force threshold below it.
 
 `rate_thresholds` sets the thresholds of a false-alarm rate, force and torque
-sharing it (as for the closings; graspexp/audit.py): where the measured clean peaks exceed
+sharing it (the closing rule's too): where the measured clean peaks exceed
 each at no more than half the rate (at 1 in 1,000 of up to 2,000 clean approaches, the
 largest: none would alarm); with fewer than 1 / rate clean approaches, at least where a fitted
 tail says so too (peaks over threshold: above the 90th percentile, the excess follows a
@@ -188,14 +188,15 @@ def tail_quantile(values: Sequence[float], rate: float, tail_from: float = TAIL_
 def rate_thresholds(
     peaks: np.ndarray, clean: np.ndarray, false_alarm_rate: float
 ) -> tuple[float, float]:
-    """The free-motion thresholds (force N, torque N m) of `false_alarm_rate` on approach peaks
-    (n, 2), the rate split evenly between force and torque: the smallest at which the m clean
-    approaches measured meet the rate, each the (k + 1)-th largest clean peak, which
-    k = floor(m rate / 2) of them exceed (k = 0, the largest, for 1 in 1,000 of up to 2,000);
-    and with fewer than 1 / rate clean approaches, where the sample cannot show the rate, no
-    less than the `tail_quantile` at rate / 2 either: a generalized Pareto tail whose shape is
-    fitted (the clean peaks of the trials' approaches have a heavy tail: a finger dragged
-    sideways through the foam within the slight push)."""
+    """The thresholds (force N, torque N m) of `false_alarm_rate` on the peak residuals (n, 2)
+    of monitored motions (the approaches; the closings too, graspexp/audit.py), the rate split
+    evenly between force and torque: the smallest at which the m clean motions measured meet
+    the rate, each the (k + 1)-th largest clean peak, which k = floor(m rate / 2) of them
+    exceed (k = 0, the largest, for 1 in 1,000 of up to 2,000); and with fewer than 1 / rate
+    clean motions, where the sample cannot show the rate, no less than the `tail_quantile` at
+    rate / 2 either: a generalized Pareto tail whose shape is fitted (the clean peaks of the
+    trials' approaches have a heavy tail: a finger dragged sideways through the foam within
+    the slight push)."""
     clean = np.asarray(clean, bool)
     if not clean.any():
         raise ValueError("no clean approach in these peaks")
