@@ -82,28 +82,46 @@ class PlacementResult:
     reasons: tuple[str, ...]
 
 
+def _robot_world_masks(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """(robot, world) boolean masks (ngeom,): the arm's and gripper's geoms; the floor and the
+    object's geoms."""
+    ids, m = scene.ids, scene.model
+    robot = np.zeros(m.ngeom, bool)
+    robot[np.asarray(ids.robot_geoms, int)] = True
+    world = np.zeros_like(robot)
+    world[[ids.floor_geom, *(int(g) for g in ids.object_geoms)]] = True
+    return robot, world
+
+
+def _robot_world_pairs(
+    d: mujoco.MjData, robot: np.ndarray, world: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contacts of `d` between a robot geom and a world geom (`_robot_world_masks`): their
+    indices into d.contact (in its order), the robot geom and the world geom of each."""
+    g = d.contact.geom
+    first = robot[g[:, 0]]
+    hit = (first & world[g[:, 1]]) | (robot[g[:, 1]] & world[g[:, 0]])
+    idx = np.flatnonzero(hit)
+    first = first[idx]
+    return idx, np.where(first, g[idx, 0], g[idx, 1]), np.where(first, g[idx, 1], g[idx, 0])
+
+
 def robot_contacts(scene: Scene, *, include_pads_on_object: bool = False) -> list[Contact]:
     """Ground-truth contacts of arm/gripper geoms with the floor or the object (never the
     robot's collision detection, which is the F/T sensor's). Finger pads touching the object
     are left out unless asked for."""
     m, d, ids = scene.model, scene.data, scene.ids
-    robot = set(int(g) for g in ids.robot_geoms)
     pads = set(int(g) for g in ids.pad_geoms)
-    world = {ids.floor_geom, *(int(g) for g in ids.object_geoms)}
     objects = set(int(g) for g in ids.object_geoms)
     out = []
     frc = np.zeros(6)
-    for i in range(d.ncon):
-        c = d.contact[i]
-        g1, g2 = int(c.geom1), int(c.geom2)
-        if g1 in robot and g2 in world:
-            rg, og = g1, g2
-        elif g2 in robot and g1 in world:
-            rg, og = g2, g1
-        else:
-            continue
+    if d.ncon == 0:
+        return out
+    for i, rg, og in zip(*(a.tolist() for a in _robot_world_pairs(d, *_robot_world_masks(scene))),
+                         strict=True):  # fmt: skip
         if not include_pads_on_object and rg in pads and og in objects:
             continue
+        c = d.contact[i]
         mujoco.mj_contactForce(m, d, i, frc)
         out.append(Contact(m.geom(rg).name, m.geom(og).name, np.array(c.pos), float(frc[0]),
                            max(0.0, -float(c.dist))))  # fmt: skip
@@ -119,15 +137,10 @@ class ContactWatch:
 
     def __init__(self, supervisor: Supervisor) -> None:
         scene = supervisor.scene
-        ids, m = scene.ids, scene.model
         self.scene = scene
-        robot = np.zeros(m.ngeom, bool)
-        robot[np.asarray(ids.robot_geoms, int)] = True
-        world = np.zeros_like(robot)
-        world[[ids.floor_geom, *(int(g) for g in ids.object_geoms)]] = True
-        self._robot, self._world = robot, world
-        self._floor = ids.floor_geom
-        self._names = [m.geom(g).name for g in range(m.ngeom)]
+        self._robot, self._world = _robot_world_masks(scene)
+        self._floor = scene.ids.floor_geom
+        self._names = [scene.model.geom(g).name for g in range(scene.model.ngeom)]
         self._frc = np.zeros(6)
         self.contacts: set[str] = set()
         self.foam_depth_m = 0.0
@@ -137,21 +150,15 @@ class ContactWatch:
         d = self.scene.data
         if d.ncon == 0:
             return
-        con = d.contact
-        g = con.geom
-        first = self._robot[g[:, 0]]
-        hit = (first & self._world[g[:, 1]]) | (self._robot[g[:, 1]] & self._world[g[:, 0]])
-        if not hit.any():
+        idx, rg, og = _robot_world_pairs(d, self._robot, self._world)
+        if not len(idx):
             return
-        idx = np.flatnonzero(hit)
-        rg = np.where(first[idx], g[idx, 0], g[idx, 1])
-        og = np.where(first[idx], g[idx, 1], g[idx, 0])
         names = self._names
         for r, o in set(zip(rg.tolist(), og.tolist(), strict=True)):
             self.contacts.add(f"{names[r]}/{names[o]}")
         on_floor = idx[og == self._floor]
         if len(on_floor):
-            self.foam_depth_m = max(self.foam_depth_m, float(-con.dist[on_floor].min()))
+            self.foam_depth_m = max(self.foam_depth_m, float(-d.contact.dist[on_floor].min()))
             floor = 0.0
             for i in on_floor.tolist():
                 mujoco.mj_contactForce(self.scene.model, d, i, self._frc)
@@ -346,8 +353,9 @@ class Supervisor:
         touching = sorted({f"{c.robot_geom}/{c.other_geom}" for c in robot_contacts(self.scene)})
         return {"moved": True, "shift_m": shift, "turn_rad": turn, "contacts": touching}
 
-    def touch_truth(self) -> dict:
-        """What truly touches now, for the records and the label audit (graspexp/audit.py):
+    def touch_truth(self, touching: list[Contact] | None = None) -> dict:
+        """What truly touches now, for the records and the label audit (graspexp/audit.py;
+        `touching`: `contacts(include_pads_on_object=True)`, when the caller read it already):
         'pads', the finger pads touching the object; 'finger_force_n', the normal force (N)
         each finger ('finger_left', 'finger_right': all its geoms) presses on the object with;
         'contacts', the robot's other true contacts ('robot_geom/other_geom', with the floor
@@ -355,7 +363,8 @@ class Supervisor:
         normal forces (N) the floor exerts on robot parts; 'foam_depth_m', how far (m) the
         deepest robot part is pushed into the foam (0 when none touches it)."""
         pads = {self.scene.model.geom(int(g)).name for g in self.scene.ids.pad_geoms}
-        touching = robot_contacts(self.scene, include_pads_on_object=True)
+        if touching is None:
+            touching = robot_contacts(self.scene, include_pads_on_object=True)
         on_object = [c for c in touching if c.other_geom != "floor"]
         fingers = {"finger_left": 0.0, "finger_right": 0.0}
         for c in on_object:

@@ -275,13 +275,11 @@ class GraspTrials:
         if not parts:
             self._log_samples(ctx, res)
         if res.collision is not None:
-            touch = self.supervisor.touch_truth()
+            touching = self.supervisor.contacts(include_pads_on_object=True)
+            touch = self.supervisor.touch_truth(touching)
             ctx.ft_collision = {
                 **res.collision.to_dict(),
-                "true_contacts": sorted(
-                    {f"{c.robot_geom}/{c.other_geom}" for c in
-                     self.supervisor.contacts(include_pads_on_object=True)}
-                ),
+                "true_contacts": sorted({f"{c.robot_geom}/{c.other_geom}" for c in touching}),
                 **{k: touch[k] for k in ("floor_force_n", "foam_depth_m")},
             }  # fmt: skip
         return res
