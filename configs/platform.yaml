@@ -84,33 +84,33 @@ ft:
   # The free-motion rule (the approach: the planned path, then the line; robot.py): the
   # low-passed residual |F_measured - F_expected| or |tau_...| above these is a collision.
   # Set from a measured false-alarm rate on the trials' own approaches, whose truth is known:
-  # assets/calibration/approach_peaks.json, the peak residual of 1,292 approaches of trials of
-  # the three objects with the rule off (597 clean: nothing touched but the fingers in the
-  # foam within the paper's slight push, 10 mm deep, graspexp/audit.py benign, by the
-  # supervisor's contacts watched every check; graspexp/ft_calibration.py; the commands are in
-  # assets/calibration/README.md). At 1 false alarm in 1,000 clean approaches: fewer were
-  # measured, so the larger of the largest clean peaks and a fitted generalized Pareto tail's
-  # quantile (23.78 N, 2.139 N m), raised to what the slight push itself reads (both fingertips
-  # the pads' half-height into the foam, 26.74 N), rounded up: the rule lets the paper's grasp
-  # of a thin object lying on the foam through (§5.1). On the same approaches they detect 444
-  # of the 695 that were not clean.
+  # assets/calibration/approach_peaks.json, the peak residual of 2,531 approaches of trials of
+  # the three objects with the rule off (1,232 clean: nothing touched but the fingertips, pad
+  # and plate, in the foam within the paper's slight push, 10 mm deep, graspexp/audit.py
+  # benign, by the supervisor's contacts watched every check; graspexp/ft_calibration.py; the
+  # commands are in assets/calibration/README.md). At 1 false alarm in 1,000 clean
+  # approaches: the largest clean peaks (22.02 N, 0.6045 N m), the force raised to what the
+  # slight push itself reads (both fingertips the pads' half-height into the foam, 26.74 N),
+  # rounded up: the rule lets the paper's grasp of a thin object lying on the foam through
+  # (§5.1). On the same approaches they detect 1,076 of the 1,299 that were not clean.
   force_threshold_n: 26.74
-  torque_threshold_nm: 2.139
-  # While closing, the residual without the squeeze (robot.py, closing_residual_map) against
-  # thresholds set from a measured false-alarm rate on closings whose truth is known:
-  # assets/calibration/closing_peaks.json, the peak closing residual (the sensor's noise, the
-  # low-pass) of the 804 closings of the same runs whose approach stayed within the
-  # free-motion thresholds (732 with nothing but the pads on the object and the fingers in
-  # the foam within the slight push, 72 with another contact; graspexp/audit.py; `graspexp
-  # audit` prints the rates). The free-motion rule's standard and method, 1 false alarm in
-  # 1,000 clean closings: fewer were measured, so the larger of the largest clean peaks
-  # (104.55 N, 6.657 N m) and the fitted tail's quantile (107.50 N, 8.455 N m), rounded up.
-  # A 100 N squeeze on a sloped surface presses the object into the floor, which the sensor
-  # reads, so it cannot tell a closing collision from a squeeze: at 1% false alarms it
-  # detects 1 of the 72, at 5% 7; no detection is worth a laxer rate (the 0.5% thresholds,
-  # 95.54 N / 6.624 N m, gave 7 closing alarms in a full reproduction, all false).
-  closing_force_threshold_n: 107.51
-  closing_torque_threshold_nm: 8.455
+  torque_threshold_nm: 0.605
+  # The closing is not F/T-monitored (closing_rule: false): measured against the truth, the
+  # sensor cannot tell a collision while closing from the squeeze. Of the 1,439 closings of
+  # the same runs whose approach stayed within the free-motion thresholds (1,296 with nothing
+  # but the pads on the object and the fingertips in the foam within the slight push, 143
+  # with another contact; assets/calibration/closing_peaks.json; `graspexp audit` prints the
+  # rates), the residual without the squeeze (robot.py, the closing map) detects at every
+  # threshold about as many of the 143 as it raises false alarms on the 1,296 (0 of 143 at
+  # 0.5% false alarms, 2 at 0.9%, 6 at 4.4%): the fingers are all that moves, and a pad that
+  # slides on a sloped face presses the object into the floor with up to its friction times
+  # the 100 N squeeze, more than any other contact of a closing read (51 N). With
+  # closing_rule: true the rule (paper §5.1 (v)) runs at these thresholds, the same standard
+  # and method as the free-motion ones: 1 false alarm in 1,000 clean closings, the largest
+  # clean peaks.
+  closing_rule: false
+  closing_force_threshold_n: 103.50
+  closing_torque_threshold_nm: 16.102
   check_every: 1           # steps between residual checks (1 = every 2 ms)
   # The controller's low-pass of the residual (first order, at the checks' 500 Hz; graspexp/
   # robot.py): a tenth of the sampling rate, the usual bandwidth of a signal sampled at that

@@ -60,6 +60,11 @@ PADS = ("finger_left_pad", "finger_right_pad")
 #: deep as the fingertips go to centre the pads on a thin object lying on the surface.
 SLIGHT_PUSH_M = 0.010
 FINGERS = ("finger_left", "finger_right")
+#: The finger parts that make the slight push: the fingertips, the pad and the plate that
+#: carries it (assets/robot/robot.xml). A finger's jaw, its root 5 cm above the pad, reaches
+#: the foam only when the gripper lies on its side with a finger flat on the floor: the
+#: gripper pushed into the floor, not a fingertip (a ground collision, E_r).
+FINGERTIPS = tuple(f"{f}_{part}" for f in FINGERS for part in ("pad", "plate"))
 
 
 def _pairs(contacts: Iterable[str]) -> list[tuple[str, str]]:
@@ -70,7 +75,7 @@ def _pairs(contacts: Iterable[str]) -> list[tuple[str, str]]:
 def benign(
     contacts: Iterable[str], foam_depth_m: float | None = None, *, squeezing: bool = True
 ) -> bool:
-    """Whether true contacts ('robot_geom/other_geom') are nothing but finger parts in the foam
+    """Whether true contacts ('robot_geom/other_geom') are nothing but FINGERTIPS in the foam
     (paper §5.1) pushed at most SLIGHT_PUSH_M into it (`foam_depth_m`, m, the deepest part's
     push; None: not recorded, as in older logs, and not judged) and, when `squeezing`
     (closing), pads on the object."""
@@ -78,7 +83,7 @@ def benign(
         return False
     for robot, other in _pairs(contacts):
         pad_on_object = squeezing and robot in PADS and other != "floor"
-        finger_in_foam = robot.startswith("finger_") and other == "floor"
+        finger_in_foam = robot in FINGERTIPS and other == "floor"
         if not (pad_on_object or finger_in_foam):
             return False
     return True

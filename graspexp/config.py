@@ -204,12 +204,18 @@ class FTSensorSection(Frozen):
 
 class FTSection(Frozen):
     """Collision detection from the F/T residual: thresholds (N, N m), check period (steps),
-    the controller's low-pass of the residual (cut-off, Hz) and the sensor (`sensor`)."""
+    the controller's low-pass of the residual (cut-off, Hz) and the sensor (`sensor`).
+
+    `closing_rule`: whether the closing is F/T-monitored too (paper §5.1 (v)), against the
+    closing thresholds. Off by default: measured against the truth, the rule cannot tell a
+    collision from the squeeze (docs/calibration.md, "The closing rule"); the closing's peak
+    residual is recorded either way."""
 
     force_threshold_n: Positive = 26.74
-    torque_threshold_nm: Positive = 2.139
-    closing_force_threshold_n: Positive = 107.51
-    closing_torque_threshold_nm: Positive = 8.455
+    torque_threshold_nm: Positive = 0.605
+    closing_rule: bool = False
+    closing_force_threshold_n: Positive = 103.50
+    closing_torque_threshold_nm: Positive = 16.102
     check_every: Annotated[int, Field(ge=1, le=50)] = 1
     filter_cutoff_hz: Positive = 50.0
     sensor: FTSensorSection = FTSensorSection()

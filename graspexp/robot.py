@@ -444,17 +444,22 @@ class Robot:
         """Close the fingers (force-limited) and check closure: 'holding' when the gap stays
         above `void_gap` (something between the fingers), 'void' otherwise.
 
-        F/T-monitored as a controller that knows it squeezes would (paper §5.1: the object may
-        shift while the gripper closes): the squeeze, a force along the closing line through
-        the TCP, is expected, so the rule compares the residual without it
-        (`LoadModel.closing_map`) with the closing thresholds; what remains is the gripper
-        pressed against something (the object pushed into the floor, a finger on the floor,
-        the gripper's body on the object)."""
+        The residual is watched as a controller that knows it squeezes would (paper §5.1: the
+        object may shift while the gripper closes): the squeeze, a force along the closing
+        line through the TCP, is expected, so it reads the residual without it
+        (`LoadModel.closing_map`); its peak is the result's `peak_residual`. With
+        `ft.closing_rule` on, a residual over the closing thresholds is a collision; off (the
+        default), it raises nothing: the fingers are all that moves, and whatever they touch
+        they press with the same actuator as the squeeze (docs/calibration.md)."""
         t0 = float(self.data.time)
         g, ft = self.platform.gripper, self.platform.ft
+        thresholds = (
+            (ft.closing_force_threshold_n, ft.closing_torque_threshold_nm)
+            if ft.closing_rule
+            else (np.inf, np.inf)
+        )
         ended, col, samples, peak = self._gripper_move(
-            0.0, g.close_time, 0.15, monitor=True, name="close",
-            thresholds=(ft.closing_force_threshold_n, ft.closing_torque_threshold_nm),
+            0.0, g.close_time, 0.15, monitor=True, name="close", thresholds=thresholds,
             residual_map=self.load.closing_map(),
         )  # fmt: skip
         if ended == "collision":

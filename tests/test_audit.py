@@ -124,10 +124,13 @@ def test_each_label_is_judged_by_its_truth(record, expected):
     assert disagrees(record) is expected
 
 
-def test_benign_contacts_are_pads_on_the_object_and_fingers_in_the_foam():
-    assert benign(["finger_right_pad/object_hull_1", "finger_right_jaw/floor"])
-    assert benign(["finger_right_jaw/floor"], SLIGHT_PUSH_M)
-    assert not benign(["finger_right_jaw/floor"], 1.5 * SLIGHT_PUSH_M)  # a ground collision
+def test_benign_contacts_are_pads_on_the_object_and_fingertips_in_the_foam():
+    assert benign(["finger_right_pad/object_hull_1", "finger_right_plate/floor"])
+    assert benign(["finger_left_pad/floor", "finger_right_plate/floor"], SLIGHT_PUSH_M)
+    assert not benign(["finger_right_pad/floor"], 1.5 * SLIGHT_PUSH_M)  # a ground collision
+    assert not benign(["finger_right_pad/object_hull_1"], squeezing=False)  # approaching
+    # a finger's jaw in the foam is the gripper on its side, however shallow
+    assert not benign(["finger_right_jaw/floor"], 0.2 * SLIGHT_PUSH_M)
     assert not benign(["finger_right_jaw/object_hull_1"])
     assert not benign(["link6_flange/floor"])
 
@@ -175,22 +178,29 @@ def test_interventions_are_counted_by_reason():
     assert got == {"moved the object: landed outside": 2, "notified a visible push": 1}
 
 
-def test_the_closing_thresholds_are_the_measured_one_in_a_thousand_ones(platform):
-    """configs/platform.yaml's closing thresholds come from the committed measurement
-    (assets/calibration/closing_peaks.json, README there) by the free-motion rule's standard
-    and method, 1 false alarm in 1,000 clean closings (`ft_calibration.rate_thresholds`:
-    fewer than 1,000 measured, so the larger of the largest clean peaks and the fitted tail's
-    quantile), rounded up: no clean closing over them. (The measured reason the closing rule
-    gets no laxer rate: up to 1% false alarms it detects at most 1 of the closings with
-    another contact.)"""
+def test_the_closing_rule_is_off_because_it_cannot_tell_a_collision_from_the_squeeze(platform):
+    """The committed closing measurement (assets/calibration/closing_peaks.json, README
+    there) is why the closing is not F/T-monitored by default: at the thresholds of 0.5% to
+    5% false alarms on its clean closings, the rule detects no larger share of the closings
+    with another contact than it raises false alarms on the clean ones (its ROC is the
+    diagonal). configs/platform.yaml's closing thresholds, for `ft.closing_rule: true`, are
+    those of the free-motion rule's standard and method, 1 false alarm in 1,000 clean
+    closings (`ft_calibration.rate_thresholds`; 1,000 or more measured, so the sample's),
+    rounded up: no clean closing over them."""
     from graspexp.ft_calibration import rate_thresholds
 
+    assert platform.ft.closing_rule is False
     data = json.loads(CALIBRATION.read_text())
     peaks = np.column_stack([data["peak_force_n"], data["peak_torque_nm"]])
     clean = np.asarray(data["clean"], bool)
-    assert 500 <= clean.sum() < 1000
+    assert clean.sum() >= 1000 and (~clean).sum() >= 100
+    for rate in (0.005, 0.01, 0.02, 0.05):
+        f, t = thresholds_of_peaks(peaks, clean, rate)
+        over = (peaks[:, 0] > f) | (peaks[:, 1] > t)
+        false_alarms = (over & clean).sum() / clean.sum()
+        detections = (over & ~clean).sum() / (~clean).sum()
+        assert detections <= false_alarms + 0.01, rate
     force, torque = rate_thresholds(peaks, clean, 0.001)
-    assert force > peaks[clean, 0].max()  # the tail's quantile, beyond the sample
     ft = platform.ft
     assert 0.0 <= ft.closing_force_threshold_n - force < 0.01
     assert 0.0 <= ft.closing_torque_threshold_nm - torque < 0.001
@@ -198,9 +208,6 @@ def test_the_closing_thresholds_are_the_measured_one_in_a_thousand_ones(platform
         peaks[:, 1] > ft.closing_torque_threshold_nm
     )
     assert not (over & clean).any()
-    f1, t1 = thresholds_of_peaks(peaks, clean, 0.01)
-    over1 = (peaks[:, 0] > f1) | (peaks[:, 1] > t1)
-    assert (over1 & ~clean).sum() <= 1
 
 
 def test_the_slight_push_is_the_pads_half_height(pan, platform):

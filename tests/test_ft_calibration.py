@@ -82,14 +82,14 @@ def test_the_rate_is_shared_between_force_and_torque_on_clean_approaches_only():
 
 def test_the_free_motion_thresholds_are_the_measured_one_in_a_thousand_ones(platform):
     """configs/platform.yaml's free-motion thresholds come from the committed measurement:
-    1 false alarm in 1,000 clean approaches of the trials' own (fewer than a thousand measured,
-    so the larger of the largest clean peaks and the fitted tail's), raised to the slight push's
-    peak where it reads more, to the rounding written in the config; no clean approach of the
-    measurement and no slight push over them."""
+    1 false alarm in 1,000 clean approaches of the trials' own (a thousand or more measured, so
+    the largest clean peaks), raised to the slight push's peak where it reads more, to the
+    rounding written in the config; no clean approach of the measurement and no slight push
+    over them."""
     data = json.loads(CALIBRATION.read_text())
     peaks = np.column_stack([data["peak_force_n"], data["peak_torque_nm"]])
     clean = np.asarray(data["clean"], bool)
-    assert clean.sum() >= 500
+    assert clean.sum() >= 1000
     assert set(data["object"]) == {"pan", "knife", "basket"}
     push = data["slight_push"]
     columns = [push[k] for k in SlightPush.__dataclass_fields__]

@@ -328,6 +328,36 @@ def test_closing_on_an_off_centre_handle_is_not_a_collision(robot):
     assert force < ft.force_threshold_n and torque < ft.torque_threshold_nm
 
 
+@pytest.mark.parametrize("rule", [True, False])
+def test_the_closing_rule_alarms_only_when_switched_on(robot, rule):
+    """The same off-centre closing, its thresholds half its peak residual: with
+    `ft.closing_rule` on it is a collision, stopped where the residual first crossed them;
+    off (the default) it closes to the end, its peak recorded all the same."""
+    assert load_platform().ft.closing_rule is False
+    scene = robot.scene
+    state = scene.data.qpos.copy(), scene.data.qvel.copy(), scene.data.ctrl.copy()
+    handle = Pose(np.array([0.45 + 0.008, -0.05 + 0.15, 0.019]), ACROSS_Y)
+    assert _approach(robot, handle).ended == "done"
+    free = robot.close_gripper()
+    force, torque = free.peak_residual
+    assert free.ended == "holding" and force > 0.5
+    low = [f"ft.closing_rule={str(rule).lower()}",
+           f"ft.closing_force_threshold_n={force / 2}",
+           f"ft.closing_torque_threshold_nm={torque / 2}"]  # fmt: skip
+    scene.data.qpos[:], scene.data.qvel[:], scene.data.ctrl[:] = state
+    mujoco.mj_forward(scene.model, scene.data)
+    again = Robot(scene, load_platform(overrides=low), rng=np.random.default_rng(0))
+    again.hold(0.3)
+    assert _approach(again, handle).ended == "done"
+    close = again.close_gripper()
+    if rule:
+        assert close.ended == "collision" and close.collision.during == "close"
+        assert close.peak_residual[0] < force
+    else:
+        assert close.ended == "holding" and close.collision is None
+        assert close.peak_residual[0] == pytest.approx(force, rel=0.05)
+
+
 def test_the_expected_wrench_includes_the_loads_rotation(robot):
     """A sharp wrist turn (joint 5 through 0.6 rad in 0.2 s: ~100 rad/s^2 at its start and
     end, as at the corners of a planned path), monitored with the thresholds out of the way:
