@@ -1,6 +1,6 @@
 """A fixed workload gives the same trials, message for message, as the committed golden record.
 
-The workload: `learn pan --seed 2 --workers 2 --successes 2` (20 trials on two simulated robots)
+The workload: `learn pan --seed 2 --workers 2 --successes 2` (139 trials on two simulated robots)
 and `evaluate pan --best-achievable --trials 6` on the empirical density it learns (grasps
 executed, objects lifted and dropped, poses estimated after each drop). Every message of every
 trial but the wall-clock fields (graspexp/log/compare.py) is digested; a refactor must leave
@@ -37,7 +37,7 @@ def workload(out: Path) -> list[dict]:
     reason, digest}."""
     experiment.learn(
         "pan", out=out, seed=SEED, workers=2, successes=2,
-        overrides=["learn.max_trials=80"], progress=False,
+        overrides=["learn.max_trials=200"], progress=False,
     )  # fmt: skip
     experiment.evaluate(
         "pan", best_achievable=True, out=out, seed=SEED, workers=1, trials=6, progress=False
