@@ -14,12 +14,14 @@ the truth when:
   closing (`supervisor.Supervisor.object_between_pads`; a pad grazing an edge beside a closed
   gap is not);
 - ft_collision (E_r): nothing but benign contacts touched when the sensor fired (while
-  closing) or on the way to it (in the approach, the supervisor watching every check): the
-  fingers in the foam pushed at most SLIGHT_PUSH_M into it (the paper's gripper may "push
+  closing, with `ft.closing_rule` on) or on the way to it (in the approach, the supervisor
+  watching every check): the fingertips (FINGERTIPS: the pads and the plates that carry
+  them) in the foam pushed at most SLIGHT_PUSH_M into it (the paper's gripper may "push
   slightly into the floor", §5.1; in the approach, nor would the line's end have pushed them
   deeper), and, while closing, the pads on the object (the squeeze); or nothing at all (the
-  F/T model's own error). Fingers pushed deeper into the foam are a ground collision, and any
-  part on the object during the approach an object collision, both E_r in the paper;
+  F/T model's own error). Fingertips pushed deeper into the foam, or any other part in it (a
+  finger's jaw: the gripper on its side), are a ground collision, and any part on the object
+  during the approach an object collision, both E_r in the paper;
 - supervisor_collision (E_r): the supervisor's rule is itself ground truth (the object
   visibly pushed), so it cannot disagree; it is listed with its count.
 
