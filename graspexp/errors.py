@@ -18,6 +18,10 @@ class DensityError(GraspexpError):
     """A grasp density's inputs or file are invalid."""
 
 
+class GraspFileError(DensityError):
+    """A file of grasps (CSV or npz, graspexp/grasp_file.py) is missing or malformed."""
+
+
 class LogError(GraspexpError):
     """An MCAP log is missing, foreign or damaged beyond recovery."""
 

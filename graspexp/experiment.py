@@ -38,7 +38,8 @@ from graspexp.ray_workers import RayBackend
 from graspexp.records import MODES, Timing, TrialRecord
 from graspexp.run_progress import RunProgress
 from graspexp.scene import build_scene
-from graspexp.se3 import Pose, quat_conj, quat_mul, quat_rotate
+from graspexp.se3 import Pose
+from graspexp.symmetries import symmetric_images
 from graspexp.trial import make_runner
 from graspexp.vision.calibration_error import run_calibration_error
 from graspexp.vision.perception import Perception
@@ -364,25 +365,6 @@ def ensure_initial_density(obj: str, path: Path, config: RunConfig, seed: int = 
     path.parent.mkdir(parents=True, exist_ok=True)
     h.save(path)
     return h
-
-
-def symmetric_images(
-    positions: np.ndarray, quaternions: np.ndarray, symmetries
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each grasp (n, 3) / (n, 4) in the object frame with its images under the object's
-    symmetry group (k unit quaternions, identity included): (k n, 3) and (k n, 4).
-
-    A pose estimate of a symmetric object is defined only up to its symmetries (the estimator
-    may return the frame S F for the object in frame F), so a grasp g that worked in one
-    frame is the grasp S^-1 g in the other: the empirical density holds both.
-    """
-
-    out_p, out_q = [], []
-    for s in symmetries:
-        inv = quat_conj(np.asarray(s, float))
-        out_p.append(quat_rotate(inv, positions))
-        out_q.append(quat_mul(inv, quaternions))
-    return np.concatenate(out_p), np.concatenate(out_q)
 
 
 def successful_grasps(records: list[TrialRecord]) -> list[Pose]:

@@ -16,7 +16,13 @@ from graspexp import se3
 from graspexp.errors import ConfigError
 from graspexp.object_config import SymmetryConfig
 
-__all__ = ["MAX_SYMMETRIES", "symmetry_error", "symmetry_group", "symmetry_tolerance"]
+__all__ = [
+    "MAX_SYMMETRIES",
+    "symmetric_images",
+    "symmetry_error",
+    "symmetry_group",
+    "symmetry_tolerance",
+]
 
 MAX_SYMMETRIES = 48
 
@@ -81,3 +87,22 @@ def symmetry_error(mesh: trimesh.Trimesh, q: np.ndarray, count: int = 2000) -> f
 def symmetry_tolerance(mesh: trimesh.Trimesh) -> float:
     """Metres: 2 mm plus 1% of the bounding-box diagonal."""
     return 0.002 + 0.01 * float(np.linalg.norm(mesh.extents))
+
+
+def symmetric_images(
+    positions: np.ndarray, quaternions: np.ndarray, symmetries
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each grasp (n, 3) / (n, 4) in the object frame with its images under the object's
+    symmetry group (k unit quaternions, identity included): (k n, 3) and (k n, 4).
+
+    A pose estimate of a symmetric object is defined only up to its symmetries (the estimator
+    may return the frame S F for the object in frame F), so a grasp g that worked in one
+    frame is the grasp S^-1 g in the other: the empirical density holds both.
+    """
+
+    out_p, out_q = [], []
+    for s in symmetries:
+        inv = se3.quat_conj(np.asarray(s, float))
+        out_p.append(se3.quat_rotate(inv, positions))
+        out_q.append(se3.quat_mul(inv, quaternions))
+    return np.concatenate(out_p), np.concatenate(out_q)
