@@ -440,6 +440,68 @@ def density_initial_cmd(
         typer.echo(f"wrote {draw_model(desc, model_picture, model.name)}")
 
 
+@density_app.command("from-grasps")
+def density_from_grasps_cmd(
+    file: Path = typer.Argument(
+        ..., metavar="FILE", help="Grasps: .csv (x,y,z,qw,qx,qy,qz) or .npz."
+    ),
+    obj: str = typer.Option(..., "--object", help="The object the grasps are relative to."),
+    out: Path = typer.Option(..., "--out", help="The density file to write (.npz)."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """A density from a list of object-relative grasps (a demonstration, a teacher's), with the
+    paper's bandwidths (experiment.yaml `density`); the columns: graspexp/grasp_file.py."""
+    from graspexp.config import load_experiment
+    from graspexp.grasp_file import density_from_grasps, read_grasps
+    from graspexp.objects import load_object
+
+    dens = load_experiment(config, list(set_)).experiment.density
+    grasps = read_grasps(file)
+    model = load_object(obj)
+    h = density_from_grasps(
+        grasps, model.symmetries, position_bandwidth=dens.position_bandwidth,
+        orientation_bandwidth=dens.orientation_bandwidth,
+    )  # fmt: skip
+    typer.echo(
+        f"wrote {h.save(out)} ({len(h)} particles: {len(grasps.positions)} grasps x "
+        f"{len(model.symmetries)} symmetries; bandwidths {dens.position_bandwidth_mm:g} mm, "
+        f"{dens.orientation_bandwidth_deg:g} deg)"
+    )
+
+
+@density_app.command("teacher")
+def density_teacher_cmd(
+    obj: str = typer.Argument(..., metavar="OBJECT", help="pan, knife, basket or a config path."),
+    out: Path = typer.Option(..., "--out", help="The grasp file to write (.csv or .npz)."),
+    n: int = typer.Option(300, "--n", help="Grasps to sample."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the surface points and approaches."),
+    config: Path = ConfigOpt,
+    set_: list[str] = SetOpt,
+) -> None:
+    """Antipodal grasps sampled on OBJECT's mesh (the built-in teacher, graspexp/teacher.py),
+    written as a grasp file for `graspexp density from-grasps`."""
+    import numpy as np
+
+    from graspexp.config import load_experiment
+    from graspexp.grasp_file import grasp_file_kind, write_grasps
+    from graspexp.objects import load_object
+    from graspexp.teacher import antipodal_grasps
+
+    grasp_file_kind(out)
+    platform = load_experiment(config, list(set_)).platform
+    model = load_object(obj)
+    g = antipodal_grasps(
+        model, platform.gripper, n, np.random.default_rng(seed),
+        pregrasp_distance=platform.motion.pregrasp_distance,
+    )  # fmt: skip
+    write_grasps(out, g.positions, g.quaternions)
+    typer.echo(
+        f"wrote {out} ({len(g.widths)} antipodal grasps of {model.name}, widths "
+        f"{1000 * g.widths.min():.1f} to {1000 * g.widths.max():.1f} mm)"
+    )
+
+
 def main() -> None:
     """Console entry point: typed errors become one line and exit status 2.
 
