@@ -92,6 +92,12 @@ def learn_cmd(
     progress: bool = ProgressOpt,
     backend: str = BackendOpt,
     address: str = AddressOpt,
+    initial: Path = typer.Option(
+        None,
+        "--initial",
+        metavar="FILE.npz",
+        help="Explore from this density (e.g. `density from-grasps`'s) instead of the vision one.",
+    ),
 ) -> None:
     """Explore grasps from the initial (vision) density; write the empirical density."""
     from graspexp import experiment
@@ -99,7 +105,7 @@ def learn_cmd(
     summary = experiment.learn(
         obj, config=config, out=out, seed=seed, workers=workers, resume=resume,
         successes=successes, overrides=set_, progress=progress, backend=backend,
-        address=address,
+        address=address, initial=initial,
     )  # fmt: skip
     _print_summary(summary)
 

@@ -17,12 +17,14 @@ by dropping the object anew.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -32,7 +34,7 @@ from graspexp import report
 from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
 from graspexp.errors import ConfigError, GraspexpError
-from graspexp.log import RunLog, TrialLog, scan
+from graspexp.log import RunLog, TrialLog, read_header, scan
 from graspexp.objects import load_object, object_config_path
 from graspexp.ray_workers import RayBackend
 from graspexp.records import MODES, Timing, TrialRecord
@@ -95,6 +97,8 @@ class RunSpec:
     giving up after `max_trials` trials of all kinds. `runner` is the factory called as
     runner(spec, worker) -> TrialRunner in each worker (a module-level function: the spec is
     pickled to the worker processes); the default is the simulated robot of graspexp/trial.py.
+    initial_source: for a learning run from a density given with `--initial` (not the vision
+    one), {"file": the path given, "sha256": its content's}; the header records it.
     """
 
     object: str
@@ -108,6 +112,7 @@ class RunSpec:
     trials: int | None = None
     config: RunConfig = field(default_factory=load_experiment)
     runner: Callable[[RunSpec, int], TrialRunner] = make_runner
+    initial_source: dict | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -143,6 +148,7 @@ class RunSpec:
         """The run's log header: its identity, its config, and the calibration errors its
         platform draws from its seed (None: exact calibration)."""
         error = run_calibration_error(self.config.platform, self.seed)
+        given = {} if self.initial_source is None else {"initial_density": self.initial_source}
         return {
             "object": self.object,
             "mode": self.mode,
@@ -153,6 +159,7 @@ class RunSpec:
             "density": None if self.density_path is None else str(self.density_path),
             "config": self.config.to_json(),
             "calibration_error": None if error is None else error.to_json(),
+            **given,
         }
 
 
@@ -279,6 +286,7 @@ def summarize_run(
         "backend": backend,
         "quota_met": quota_met >= spec.quota,
         "density": header["density"],
+        **({"initial_density": spec.initial_source} if spec.initial_source else {}),
         "wall_s": wall_s,
         "trials_this_session": session_trials,
         "trials_per_s": session_trials / wall_s if wall_s > 0 else None,
@@ -367,6 +375,55 @@ def ensure_initial_density(obj: str, path: Path, config: RunConfig, seed: int = 
     return h
 
 
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _given_initial(
+    spec: RunSpec, initial: Path | None, initial_path: Path, resume: bool
+) -> RunSpec:
+    """The learning run's spec with the density it explores from: `initial` (a density file
+    given with --initial, checked loadable) copied to `initial_path`, or the vision one.
+
+    A resumed run must go on from the density it started from: one started from the vision
+    density is refused an --initial, one started from a given density (its header's
+    `initial_density`: file and sha256) is refused a different one, and without --initial it
+    continues from its copy in `initial_path`, refused if that changed since.
+    """
+    stored = None  # no log to resume; False: one of a run from the vision density
+    if resume and spec.log_path.is_file():
+        stored = (read_header(spec.log_path) or {}).get("initial_density", False)
+    if initial is None:
+        if not stored:
+            return spec
+        if not initial_path.is_file() or _sha256(initial_path) != stored["sha256"]:
+            raise GraspexpError(
+                f"{spec.log_path}: cannot resume: the run started from --initial "
+                f"{stored['file']}, and {initial_path} is no longer that density; resume with "
+                f"--initial {stored['file']}"
+            )
+        return replace(spec, initial_source=stored)
+    initial = Path(initial)
+    GraspDensity.load(initial)  # DensityError naming the file when it is not a density
+    source = {"file": str(initial), "sha256": _sha256(initial)}
+    if stored is False:
+        raise GraspexpError(
+            f"{spec.log_path}: cannot resume with --initial {initial}: the run started from "
+            "the vision initial density; resume it without --initial"
+        )
+    if stored and stored["sha256"] != source["sha256"]:
+        raise GraspexpError(
+            f"{spec.log_path}: cannot resume with --initial {initial}: the run started from "
+            f"{stored['file']} (sha256 {stored['sha256'][:12]}...), a different density"
+        )
+    if not initial_path.is_file() or _sha256(initial_path) != source["sha256"]:
+        initial_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = initial_path.with_suffix(".npz.tmp")
+        shutil.copyfile(initial, tmp)
+        tmp.replace(initial_path)
+    return replace(spec, initial_source=source)
+
+
 def successful_grasps(records: list[TrialRecord]) -> list[Pose]:
     """The grasps (in the object frame) of the successes, worker by worker in each worker's
     order, not in the log's: the order in which workers finish depends on the machine's load,
@@ -389,12 +446,18 @@ def learn(
     runner: Callable[[RunSpec, int], TrialRunner] | None = None,
     backend: str | Backend = "local",
     address: str | None = None,
+    initial: Path | None = None,
 ) -> dict:
     """Explore grasps drawn from the initial density until the quota of successes, then build
     the empirical density from the successes with importance weights 1 / (h(x) + C) (eq. 15).
 
     runner: the TrialRunner factory (default: RunSpec's, the simulated robot). backend: a
     Backend, or the name of one to make with `address` (make_backend) for this run.
+    initial: a density file (GraspDensity.save's .npz: a teacher's, `graspexp density
+    from-grasps`) to explore from instead of the vision density; it is copied to the object's
+    densities/initial.npz, so it is the h of eq. 15 too, the run header records its file and
+    sha256 (`_given_initial`: what --resume then allows), and the empirical density takes the
+    config's bandwidths (experiment.yaml `density`) rather than the given file's.
     """
 
     cfg, seed, workers, run_config = _setup(obj, config, overrides, seed, workers)
@@ -407,6 +470,7 @@ def learn(
         config=run_config, **_runner(runner),
     )  # fmt: skip
     _refuse_existing(spec, resume)  # before building anything
+    spec = _given_initial(spec, initial, initial_path, resume)
     initial = ensure_initial_density(obj, initial_path, run_config)
     with open_backend(backend, address) as chosen:
         summary, records = run_with_records(spec, resume=resume, progress=progress, backend=chosen)
@@ -422,8 +486,12 @@ def learn(
         np.array([g.quaternion for g in grasps]),
         load_object(obj).symmetries,
     )
+    bandwidths = {} if spec.initial_source is None else {
+        "position_bandwidth": cfg.density.position_bandwidth,
+        "orientation_bandwidth": cfg.density.orientation_bandwidth,
+    }  # fmt: skip
     empirical = GraspDensity.importance_weighted(
-        positions, quaternions, initial, c=cfg.density.importance_c
+        positions, quaternions, initial, c=cfg.density.importance_c, **bandwidths
     )
     empirical_path = density_path(root, "empirical")
     empirical.save(empirical_path)

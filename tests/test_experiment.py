@@ -186,3 +186,91 @@ def test_the_local_backend_needs_no_ray_and_ray_missing_is_one_line(monkeypatch)
         experiment.make_backend("slurm")
     with pytest.raises(ConfigError, match="--address goes with --backend ray"):
         experiment.make_backend("local", "auto")
+
+
+# --------------------------------------------------------------------------- learn --initial
+
+
+def _teacher_density(path, shift=0.0, seed=0, bandwidth=0.02):
+    """A density of 30 grasps around (shift, 0, 0.05) m, wider than the paper's kernels."""
+    from graspexp.density import GraspDensity
+    from graspexp.se3 import random_quaternions
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    p = rng.normal([shift, 0.0, 0.05], 0.01, (30, 3))
+    d = GraspDensity(p, random_quaternions(30, rng), position_bandwidth=bandwidth,
+                     orientation_bandwidth=np.radians(10))  # fmt: skip
+    d.save(path)
+    return d
+
+
+def _learn(out, **kw):
+    from tests.test_reproduce import make_fake  # grasps drawn from the run's density
+
+    args = dict(out=out, seed=3, workers=1, successes=4, progress=False, runner=make_fake)
+    return experiment.learn("pan", **{**args, **kw})
+
+
+def test_learn_from_a_given_density_explores_it_and_weighs_by_it(tmp_path):
+    from graspexp.density import GraspDensity
+
+    given = _teacher_density(tmp_path / "teacher.npz", shift=0.3)
+    summary = _learn(tmp_path / "out", initial=tmp_path / "teacher.npz")
+    copy = experiment.density_path(tmp_path / "out", "initial")
+    assert copy.read_bytes() == (tmp_path / "teacher.npz").read_bytes()
+    records = read_trials(summary["log_path"])
+    grasps = np.array([r.grasp_in_object.position for r in records])
+    assert np.all(np.abs(grasps[:, 0] - 0.3) < 0.15)  # drawn from the teacher's, far from 0
+    header = experiment.read_header(summary["log_path"])
+    assert header["initial_density"]["file"] == str(tmp_path / "teacher.npz")
+    assert summary["initial_density"] == header["initial_density"]
+    # eq. 15 with h the given density, the config's (paper's) bandwidths, not the file's
+    empirical = GraspDensity.load(summary["density_path"])
+    ok = [r.grasp_in_object for r in sorted(records, key=lambda r: r.worker_trial)
+          if r.outcome == "s"]  # fmt: skip
+    p, q = np.array([g.position for g in ok]), np.array([g.quaternion for g in ok])
+    expect = 1.0 / (given.evaluate(p, q) + given.peak_kernel_value / len(given))
+    np.testing.assert_allclose(empirical.weights, expect / expect.sum(), rtol=1e-9)
+    assert empirical.position_bandwidth == 0.010
+    assert np.isclose(empirical.orientation_bandwidth, np.radians(5))
+
+
+def test_resume_keeps_the_initial_density_the_run_started_from(tmp_path):
+    _teacher_density(tmp_path / "a.npz", shift=0.3)
+    _teacher_density(tmp_path / "b.npz", shift=-0.3, seed=1)
+    out = tmp_path / "out"
+    _learn(out, initial=tmp_path / "a.npz")
+    log = out / "initial" / experiment.LOG_NAME
+    before = log.read_bytes()
+    with pytest.raises(GraspexpError, match=r"cannot resume with --initial .*b\.npz.*a\.npz"):
+        _learn(out, initial=tmp_path / "b.npz", resume=True)
+    assert log.read_bytes() == before  # refused before anything is written
+    assert experiment.density_path(out, "initial").read_bytes() == (tmp_path / "a.npz").read_bytes()
+    assert _learn(out, initial=tmp_path / "a.npz", resume=True)["s"] == 4
+    assert _learn(out, resume=True)["s"] == 4  # without --initial: its copy, unchanged
+    _teacher_density(experiment.density_path(out, "initial"), shift=-0.3, seed=1)
+    with pytest.raises(GraspexpError, match="no longer that density"):
+        _learn(out, resume=True)
+    # a run from the vision density (here: one already in place) takes no --initial on resume
+    vision = tmp_path / "vision"
+    _teacher_density(experiment.density_path(vision, "initial"), shift=0.0)
+    _learn(vision)
+    assert "initial_density" not in experiment.read_header(vision / "initial" / "trials.mcap")
+    with pytest.raises(GraspexpError, match="started from the vision initial density"):
+        _learn(vision, initial=tmp_path / "a.npz", resume=True)
+
+
+def test_learn_with_a_bad_initial_file_is_one_line_and_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"junk")
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "graspexp.cli", "learn", "pan", "--out", str(out),
+         "--initial", str(bad)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {bad}: damaged"), r.stderr
+    assert not out.exists()
