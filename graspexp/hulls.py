@@ -3,14 +3,21 @@
 The pieces are closed convex hulls in the mesh's frame (the object frame), in metres, each of
 at most `CoacdConfig.max_vertices` vertices. coacd takes seconds, so they are cached under
 assets/objects/hulls/<name>-<key>.npz, the key (`hull_cache_key`) a hash of the mesh
-(vertices and faces) and of every coacd parameter: changing either recomputes, nothing else
-does. The caches of the shipped objects are committed.
+(vertices and faces) and of every coacd parameter but its time limit: changing either
+recomputes, nothing else does. The caches of the shipped objects are committed.
+
+coacd runs in a child process, stopped after `CoacdConfig.time_limit_s` (MeshError with the
+remedy), with a spinner on a terminal. A mesh that is not watertight (a scan with gaps, a
+surface with fins: what `meshes.read_mesh` could not close) is remeshed first by coacd's own
+manifold preprocessing (`preprocess_mode: auto` means on for it), whose voxel grid of
+`preprocess_resolution` cells gives the open surface a wall about one cell thick.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import warnings
 from pathlib import Path
 
@@ -21,30 +28,43 @@ from scipy.spatial import ConvexHull
 from graspexp.asset_cache import atomic_savez
 from graspexp.errors import MeshError
 from graspexp.object_config import CoacdConfig
+from graspexp.run_progress import step_progress
 
 __all__ = ["convex_decomposition", "hull_cache_key", "union_inertia"]
 
 MIN_HULL_VOLUME = 1e-10  # m^3: coacd pieces smaller than this are dropped
 HULL_CACHE_VERSION = 1  # bump when the hull post-processing changes
+NOT_KEYED = {"time_limit_s"}  # CoacdConfig keys that do not change the hulls
+
+
+def _keyed(params: CoacdConfig) -> dict:
+    return params.model_dump(exclude=NOT_KEYED)
 
 
 def hull_cache_key(mesh: trimesh.Trimesh, params: CoacdConfig) -> str:
-    """Hex digest (16 chars) over the mesh's vertices and faces and every coacd parameter."""
+    """Hex digest (16 chars) over the mesh's vertices and faces and every coacd parameter
+    (but `time_limit_s`)."""
     h = hashlib.sha256(f"graspexp-hulls-{HULL_CACHE_VERSION}".encode())
     h.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
     h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
-    h.update(json.dumps(params.model_dump(), sort_keys=True).encode())
+    h.update(json.dumps(_keyed(params), sort_keys=True).encode())
     return h.hexdigest()[:16]
 
 
 def convex_decomposition(
-    mesh: trimesh.Trimesh, params: CoacdConfig, *, name: str, cache_dir: str | Path
+    mesh: trimesh.Trimesh,
+    params: CoacdConfig,
+    *,
+    name: str,
+    cache_dir: str | Path,
+    progress: bool | None = None,
 ) -> tuple[trimesh.Trimesh, ...]:
     """Convex pieces covering `mesh` (same frame), read from `cache_dir` or computed by coacd.
 
     The cache file is `<name>-<hull_cache_key>.npz`; any file with that key is reused,
     whatever its name. Each piece is a closed convex hull of at most `params.max_vertices`
-    vertices.
+    vertices. `progress`: the spinner while coacd runs (None: on a terminal). MeshError when
+    coacd runs past `params.time_limit_s`, fails, or gives no solid piece.
     """
     cache_dir = Path(cache_dir)
     key = hull_cache_key(mesh, params)
@@ -53,7 +73,7 @@ def convex_decomposition(
             return _read_hulls(file)
         except (OSError, KeyError, ValueError) as exc:
             warnings.warn(f"{file}: unreadable hull cache ({exc}); recomputing", stacklevel=2)
-    hulls = _run_coacd(mesh, params, name)
+    hulls = _run_coacd(mesh, params, name, progress)
     vertices = [np.asarray(h.vertices, dtype=np.float64) for h in hulls]
     faces = [np.asarray(h.faces, dtype=np.int64) for h in hulls]
     atomic_savez(
@@ -62,7 +82,7 @@ def convex_decomposition(
         faces=np.concatenate(faces),
         vertex_counts=np.array([len(v) for v in vertices]),
         face_counts=np.array([len(f) for f in faces]),
-        params=np.array(json.dumps(params.model_dump(), sort_keys=True)),
+        params=np.array(json.dumps(_keyed(params), sort_keys=True)),
     )
     return hulls
 
@@ -78,20 +98,87 @@ def _read_hulls(file: Path) -> tuple[trimesh.Trimesh, ...]:
     return tuple(trimesh.Trimesh(v, f, process=False) for v, f in zip(vs, fs, strict=True))
 
 
-def _run_coacd(
-    mesh: trimesh.Trimesh, params: CoacdConfig, name: str
-) -> tuple[trimesh.Trimesh, ...]:
+def coacd_options(mesh: trimesh.Trimesh, params: CoacdConfig) -> dict:
+    """coacd.run_coacd's keywords for `mesh`: the config's, `preprocess_mode` auto made on
+    for a mesh that is not watertight (coacd's own check lets some open meshes through to a
+    decomposition of many minutes); the rest as configured."""
+    options = _keyed(params)
+    options.pop("max_vertices")
+    if options["preprocess_mode"] == "auto" and not mesh.is_watertight:
+        options["preprocess_mode"] = "on"
+    # coacd's own `decimate` flattens thin pieces (a pan's bottom); _reduce_hull does it safely.
+    options["decimate"] = False
+    return options
+
+
+def _coacd_parts(vertices: np.ndarray, faces: np.ndarray, options: dict) -> list:
     import coacd  # imported only when the hull cache misses
 
     coacd.set_log_level("error")
-    options = params.model_dump()
-    max_vertices = options.pop("max_vertices")
-    # coacd's own `decimate` flattens thin pieces (a pan's bottom); _reduce_hull does it safely.
-    parts = coacd.run_coacd(
-        coacd.Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32)),
-        decimate=False,
-        **options,
+    parts = coacd.run_coacd(coacd.Mesh(vertices, faces), **options)
+    return [(np.asarray(v, float), np.asarray(f, np.int64)) for v, f in parts]
+
+
+def _coacd_child(conn, vertices, faces, options) -> None:
+    try:
+        conn.send(("ok", _coacd_parts(vertices, faces, options)))
+    except Exception as exc:  # coacd raises RuntimeError and others on bad input
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+def _bounded_coacd(mesh: trimesh.Trimesh, params: CoacdConfig, name: str, progress) -> list:
+    """coacd's pieces [(vertices, faces)] computed in a child process, stopped after
+    `params.time_limit_s` s (in this process, unbounded, inside a daemonic worker)."""
+    vertices = np.asarray(mesh.vertices, float)
+    faces = np.asarray(mesh.faces, np.int32)
+    options = coacd_options(mesh, params)
+    limit = params.time_limit_s
+    label = f"{name}: convex decomposition (coacd{', remeshed' if not mesh.is_watertight else ''})"
+    if multiprocessing.current_process().daemon:
+        with step_progress(label, progress):
+            return _coacd_parts(vertices, faces, options)
+    ctx = multiprocessing.get_context("fork")  # no re-import; coacd has not run in this process
+    recv, send = ctx.Pipe(duplex=False)
+    child = ctx.Process(target=_coacd_child, args=(send, vertices, faces, options), daemon=True)
+    child.start()
+    send.close()
+    try:
+        with step_progress(label, progress, limit_s=limit):
+            if not recv.poll(limit):
+                raise MeshError(_too_slow(mesh, params, name))
+            try:
+                status, payload = recv.recv()
+            except EOFError:
+                status, payload = "error", f"coacd exited with status {child.exitcode}"
+    finally:
+        if child.is_alive():
+            child.kill()
+        child.join()
+        recv.close()
+    if status != "ok":
+        raise MeshError(f"{name}: the convex decomposition failed ({payload})")
+    return payload
+
+
+def _too_slow(mesh: trimesh.Trimesh, params: CoacdConfig, name: str) -> str:
+    open_mesh = "" if mesh.is_watertight else " on a mesh that is not watertight"
+    return (
+        f"{name}: the convex decomposition (coacd) ran past coacd.time_limit_s = "
+        f"{params.time_limit_s:g} s{open_mesh}: close the mesh (walls with a thickness, no "
+        "gaps), or make the decomposition coarser in the object's YAML (for example coacd: "
+        f"{{threshold: {max(0.05, 2 * params.threshold):g}, preprocess_resolution: "
+        f"{min(30, params.preprocess_resolution)}, mcts_iterations: "
+        f"{min(60, params.mcts_iterations)}}}), or raise coacd.time_limit_s"
     )
+
+
+def _run_coacd(
+    mesh: trimesh.Trimesh, params: CoacdConfig, name: str, progress: bool | None = None
+) -> tuple[trimesh.Trimesh, ...]:
+    max_vertices = params.max_vertices
+    parts = _bounded_coacd(mesh, params, name, progress)
     hulls = []
     for vertices, _faces in parts:
         if len(vertices) < 4:

@@ -10,8 +10,8 @@ objects are committed.
 A mesh file that is not watertight is still used, with a warning: its holes (boundary loops)
 are closed by fans of triangles, which makes a scan with gaps a solid (and an open cup a
 closed one: model a cup with a wall thickness). Where that fails (non-manifold edges), the
-mesh is used as is: coacd (`preprocess_mode: auto` remeshes such input) still yields closed
-hulls, but it can take minutes and the mesh's own volume is meaningless.
+mesh is used as is: the convex decomposition remeshes it on a voxel grid first (coacd's
+preprocessing, `graspexp.hulls`), bounded in time, and the mesh's own volume is meaningless.
 """
 
 from __future__ import annotations
@@ -252,7 +252,7 @@ def read_mesh(
         else:
             warnings.warn(
                 f"{path}: mesh is not watertight and its holes cannot be filled; using it as is"
-                " (coacd closes the hulls, slowly)",
+                " (the convex decomposition remeshes it, within coacd.time_limit_s)",
                 stacklevel=2,
             )
     if mesh.is_watertight and mesh.volume < 0:

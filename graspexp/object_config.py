@@ -125,9 +125,11 @@ class SymmetryConfig(Frozen):
 class CoacdConfig(Frozen):
     """Parameters of the coacd convex decomposition (see coacd.run_coacd) and of the hulls kept.
 
-    Every key is part of the hull cache key: changing one recomputes the hulls.
-    `max_vertices` caps each hull's vertex count (graspexp's own reduction, not coacd's
-    `decimate`, which flattens thin parts).
+    Every key but `time_limit_s` is part of the hull cache key: changing one recomputes the
+    hulls. `max_vertices` caps each hull's vertex count (graspexp's own reduction, not coacd's
+    `decimate`, which flattens thin parts). `preprocess_mode: auto` remeshes a mesh that is
+    not watertight (coacd's manifold preprocessing, a voxel grid of `preprocess_resolution`
+    cells across); `time_limit_s` bounds coacd's run (seconds; MeshError beyond it).
     """
 
     threshold: Annotated[float, Field(gt=0.0, le=1.0)] = 0.03
@@ -141,6 +143,7 @@ class CoacdConfig(Frozen):
     merge: bool = True
     seed: int = 0
     max_vertices: Annotated[int, Field(ge=8, le=1000)] = 64
+    time_limit_s: Annotated[float, Field(gt=0.0)] = 300.0
 
     @field_validator("max_convex_hull")
     @classmethod

@@ -40,6 +40,7 @@ __all__ = [
     "ObjectModel",
     "load_object",
     "object_config_path",
+    "object_identity",
     "object_names",
 ]
 
@@ -90,11 +91,31 @@ def object_config_path(name_or_path: str | Path) -> Path:
     return path
 
 
-def load_object(name_or_path: str | Path, *, cache_dir: str | Path | None = None) -> ObjectModel:
+def object_identity(name_or_path: str | Path) -> tuple[str, str]:
+    """(name, source) of an object: its name (the YAML's `name`, else the file's stem) and
+    what loads it in any folder: the name itself for a config in configs/objects/ named by
+    its stem, else the YAML file's absolute path. ConfigError as `load_object`'s."""
+    path = object_config_path(name_or_path)
+    name = load(ObjectConfig, path).name or path.stem
+    if not _valid_name(name):
+        raise ConfigError(
+            f"{path}: name {name!r} from the file name: use letters, digits, '_', '-', '.'"
+        )
+    shipped = path.resolve() == (OBJECT_CONFIG_DIR / f"{name}.yaml").resolve()
+    return name, (name if shipped else str(path.resolve()))
+
+
+def load_object(
+    name_or_path: str | Path,
+    *,
+    cache_dir: str | Path | None = None,
+    progress: bool | None = None,
+) -> ObjectModel:
     """Load an object config, build or read its mesh, and decompose it (cached).
 
     `name_or_path`: 'pan' (-> configs/objects/pan.yaml) or a path to a YAML file.
-    `cache_dir`: root of the mesh and hull caches (default assets/objects/).
+    `cache_dir`: root of the mesh and hull caches (default assets/objects/). `progress`: a
+    spinner while the hulls are computed (None: on a terminal; see hulls.convex_decomposition).
     Raises ConfigError for a bad config, MeshError for an unusable mesh.
     """
     path = object_config_path(name_or_path)
@@ -124,7 +145,9 @@ def load_object(name_or_path: str | Path, *, cache_dir: str | Path | None = None
                 f"{np.round(axis, 3).tolist()} does not map the mesh onto itself (surface points"
                 f" move up to {1000 * err:.1f} mm, tolerance {1000 * tolerance:.1f} mm)"
             )
-    hulls = convex_decomposition(mesh, config.coacd, name=name, cache_dir=cache / "hulls")
+    hulls = convex_decomposition(
+        mesh, config.coacd, name=name, cache_dir=cache / "hulls", progress=progress
+    )
     return ObjectModel(
         name=name,
         mesh=mesh,

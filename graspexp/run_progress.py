@@ -1,11 +1,21 @@
-"""A run's progress bar on the terminal: the quota met so far, the running counts and rates."""
+"""A run's progress bar on the terminal: the quota met so far, the running counts and rates;
+and a spinner for the slow steps before a run (`step_progress`)."""
 
 from __future__ import annotations
 
+import sys
 import time
+from contextlib import contextmanager
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    SpinnerColumn,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 from graspexp import report
 from graspexp.records import TrialRecord
@@ -68,3 +78,24 @@ class RunProgress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.stop()
+
+
+@contextmanager
+def step_progress(label: str, enabled: bool | None = None, limit_s: float | None = None):
+    """A spinner with the elapsed time (and the limit, `limit_s` seconds) beside `label` on
+    stderr while the block runs: a step of seconds to minutes (a convex decomposition, a
+    visual model). `enabled` None: only when stderr is a terminal."""
+    if not (sys.stderr.isatty() if enabled is None else enabled):
+        yield
+        return
+    limit = "" if limit_s is None else f" (limit {limit_s:.0f} s)"
+    bar = Progress(
+        SpinnerColumn(),
+        TextColumn(label + limit),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
+    bar.add_task(label, total=None)
+    with bar:
+        yield

@@ -5,7 +5,6 @@ coacd only runs here on small meshes in tmp_path (a box takes well under a secon
 
 from __future__ import annotations
 
-import coacd
 import numpy as np
 import pytest
 import trimesh
@@ -19,15 +18,16 @@ from graspexp.objects import load_object
 
 @pytest.fixture
 def coacd_calls(monkeypatch):
-    """Count coacd runs (the real coacd still runs)."""
+    """Count coacd runs, each as its coacd.run_coacd keywords (the real coacd still runs, in
+    its child process)."""
     calls = []
-    real = coacd.run_coacd
+    real = hulls._bounded_coacd
 
-    def counting(*args, **kwargs):
-        calls.append(kwargs)
-        return real(*args, **kwargs)
+    def counting(mesh, params, *args, **kwargs):
+        calls.append(hulls.coacd_options(mesh, params))
+        return real(mesh, params, *args, **kwargs)
 
-    monkeypatch.setattr(coacd, "run_coacd", counting)
+    monkeypatch.setattr(hulls, "_bounded_coacd", counting)
     return calls
 
 
@@ -122,3 +122,64 @@ def test_reduced_hull_contains_the_original():
     assert len(small.vertices) <= 32
     assert (hull_excess([small], disk.vertices) <= 1e-9).all()
     assert small.volume < 1.25 * disk.volume
+
+
+# --- meshes that are not watertight ---------------------------------------------------------------
+
+#: A coarse, quick decomposition: a 40 mm open box in seconds (the defaults take minutes here).
+QUICK = {"preprocess_resolution": 15, "threshold": 0.25, "max_convex_hull": 5,
+         "mcts_iterations": 5, "mcts_nodes": 4, "mcts_max_depth": 1, "resolution": 200}  # fmt: skip
+
+
+def open_box_with_fin(a: float = 0.04) -> trimesh.Trimesh:
+    """A box of side `a` (m) without its top, zero-thickness walls, and a fin (one triangle)
+    on a vertical edge: three faces on that edge, so no hole filling can close it."""
+    box = trimesh.creation.box(extents=[a, a, a]).apply_translation([0, 0, a / 2])
+    box.update_faces(~np.all(np.isclose(box.triangles[:, :, 2], a), axis=1))
+    box.remove_unreferenced_vertices()
+    v = np.asarray(box.vertices)
+    i = int(np.argmin(np.linalg.norm(v - [a / 2, a / 2, 0], axis=1)))
+    j = int(np.argmin(np.linalg.norm(v - [a / 2, a / 2, a], axis=1)))
+    fin = np.vstack([v, [[a / 2 + 0.01, a / 2 + 0.01, a / 2]]])
+    return trimesh.Trimesh(fin, np.vstack([box.faces, [[i, j, len(v)]]]), process=False)
+
+
+def test_an_open_mesh_is_remeshed_into_hulls_that_hold_its_shape(tmp_path, coacd_calls):
+    open_box_with_fin().export(tmp_path / "tray.stl")
+    path = write_yaml(tmp_path / "tray.yaml", {"mesh": "tray.stl", "mass": 0.05, "coacd": QUICK})
+    with pytest.warns(UserWarning, match="cannot be filled"):
+        model = load_object(path, cache_dir=tmp_path / "cache", progress=False)
+    assert not model.mesh.is_watertight
+    assert coacd_calls[-1]["preprocess_mode"] == "on"  # auto: on for an open mesh
+    # Every point of the open surface is in a hull or within one voxel (40 mm / 15) of one ...
+    pts, _ = trimesh.sample.sample_surface(model.mesh, 2000, seed=1)
+    assert np.all(hull_excess(model.hulls, np.asarray(pts)) <= 0.04 / 15)
+    # ... and the walls stay walls: the inside of the box is empty, its volume a fraction.
+    assert (hull_excess(model.hulls, np.array([[0, 0, 0.02], [0.008, -0.008, 0.03]])) > 0.003).all()
+    assert sum(h.volume for h in model.hulls) < 0.8 * 0.04**3
+    for h in model.hulls:
+        assert h.is_watertight and h.is_convex
+    # The hulls are cached: the second load runs no coacd.
+    with pytest.warns(UserWarning):
+        load_object(path, cache_dir=tmp_path / "cache", progress=False)
+    assert len(coacd_calls) == 1
+
+
+def test_coacd_past_its_time_limit_is_a_one_line_error_with_the_remedy(tmp_path):
+    import time
+
+    mesh = open_box_with_fin()
+    params = CoacdConfig(time_limit_s=0.2)  # the defaults take far longer on an open mesh
+    t0 = time.perf_counter()
+    with pytest.raises(hulls.MeshError) as err:
+        hulls.convex_decomposition(mesh, params, name="tray", cache_dir=tmp_path, progress=False)
+    assert time.perf_counter() - t0 < 5.0
+    text = str(err.value)
+    assert "\n" not in text and "time_limit_s = 0.2 s on a mesh that is not watertight" in text
+    assert "threshold" in text and "preprocess_resolution" in text
+    assert not list(tmp_path.glob("*.npz"))
+
+
+def test_the_time_limit_is_not_part_of_the_cache_key():
+    box = trimesh.creation.box(extents=[0.02, 0.03, 0.04])
+    assert hull_cache_key(box, CoacdConfig(time_limit_s=5)) == hull_cache_key(box, CoacdConfig())

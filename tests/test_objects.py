@@ -16,6 +16,7 @@ import trimesh
 import yaml
 from object_helpers import SHIPPED, write_yaml
 
+from graspexp import hulls
 from graspexp.config import CONFIG_DIR
 from graspexp.errors import ConfigError
 from graspexp.objects import load_object, object_names
@@ -29,6 +30,7 @@ def no_coacd(monkeypatch):
         raise AssertionError("coacd.run_coacd was called")
 
     monkeypatch.setattr(coacd, "run_coacd", boom)
+    monkeypatch.setattr(hulls, "_bounded_coacd", boom)
 
 
 # --- shipped objects ------------------------------------------------------------------------------
