@@ -13,6 +13,7 @@ profiles:
       pan:    {initial_successes: 200, empirical_successes: 100, best_achievable_trials: 138}
       knife:  {initial_successes: 100, empirical_successes: 100, best_achievable_trials: 223}
       basket: {initial_successes: 151, empirical_successes: 100, best_achievable_trials: 112}
+      default: {initial_successes: 100, empirical_successes: 100, best_achievable_trials: 100}  # a user's object (--objects mug.yaml)
     # Caps far above the trials the quotas take (about 17,000 for the pan's initial row at
     # its ~1.2% success per trial), so that every quota is met.
     overrides: [learn.max_trials=40000, evaluate.max_trials=8000]
@@ -21,4 +22,5 @@ profiles:
       pan:    {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
       knife:  {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
       basket: {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
+      default: {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
     overrides: [learn.max_trials=300, evaluate.max_trials=300]

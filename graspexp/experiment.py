@@ -33,10 +33,10 @@ from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.log import RunLog, TrialLog, scan
-from graspexp.objects import load_object, object_config_path
+from graspexp.objects import load_object, object_config_path, object_identity
 from graspexp.ray_workers import RayBackend
 from graspexp.records import MODES, Timing, TrialRecord
-from graspexp.run_progress import RunProgress
+from graspexp.run_progress import RunProgress, step_progress
 from graspexp.scene import build_scene
 from graspexp.se3 import Pose, quat_conj, quat_mul, quat_rotate
 from graspexp.trial import make_runner
@@ -91,7 +91,9 @@ class RunSpec:
     """Everything a run (and each of its worker processes) needs; picklable.
 
     quota: `successes` successes, or (best-achievable) `trials` counted trials (s + e_r + e_p),
-    giving up after `max_trials` trials of all kinds. `runner` is the factory called as
+    giving up after `max_trials` trials of all kinds. `object` is the object's name;
+    `object_config`, for an object that is not in configs/objects/, the absolute path of its
+    YAML file (what loads it: `object_source`). `runner` is the factory called as
     runner(spec, worker) -> TrialRunner in each worker (a module-level function: the spec is
     pickled to the worker processes); the default is the simulated robot of graspexp/trial.py.
     """
@@ -107,6 +109,12 @@ class RunSpec:
     trials: int | None = None
     config: RunConfig = field(default_factory=load_experiment)
     runner: Callable[[RunSpec, int], TrialRunner] = make_runner
+    object_config: str | None = None
+
+    @property
+    def object_source(self) -> str:
+        """What `objects.load_object` loads: the YAML's path, else the object's name."""
+        return self.object_config or self.object
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -142,8 +150,10 @@ class RunSpec:
         """The run's log header: its identity, its config, and the calibration errors its
         platform draws from its seed (None: exact calibration)."""
         error = run_calibration_error(self.config.platform, self.seed)
+        where = {} if self.object_config is None else {"object_config": self.object_config}
         return {
             "object": self.object,
+            **where,
             "mode": self.mode,
             "seed": self.seed,
             "workers": self.workers,
@@ -293,8 +303,14 @@ DENSITY_DIR = "densities"
 
 
 def object_dir(obj: str, out: Path | None) -> Path:
-    """The object's output folder: runs/OBJECT/ unless --out says otherwise."""
-    return Path(out) if out is not None else Path("runs") / Path(obj).stem
+    """The object's output folder: runs/NAME/ (the object's name) unless --out says otherwise."""
+    return Path(out) if out is not None else Path("runs") / object_identity(obj)[0]
+
+
+def _identity(obj: str) -> dict:
+    """RunSpec's `object` and `object_config` keywords for an object name or YAML path."""
+    name, source = object_identity(obj)
+    return {"object": name, "object_config": None if source == name else source}
 
 
 def density_path(obj_dir: Path, kind: str) -> Path:
@@ -339,7 +355,9 @@ def _finish(summary: dict, spec: RunSpec, **paths: Path) -> dict:
     return summary
 
 
-def ensure_initial_density(obj: str, path: Path, config: RunConfig, seed: int = 0):
+def ensure_initial_density(
+    obj: str, path: Path, config: RunConfig, seed: int = 0, progress: bool | None = None
+):
     """The object's initial density h (paper §4.3), loaded from `path` or built and saved there.
 
     Built from the cameras only: the object's visual model (3-D edge descriptors accumulated
@@ -354,10 +372,13 @@ def ensure_initial_density(obj: str, path: Path, config: RunConfig, seed: int = 
         "position_bandwidth": dens.position_bandwidth,
         "orientation_bandwidth": dens.orientation_bandwidth,
     }
-    model = load_object(obj)
+    model = load_object(obj, progress=progress)
     scene = build_scene(model, config.platform)
     try:
-        with Perception(model, scene) as perception:
+        with (
+            step_progress(f"{model.name}: visual model and initial density", progress),
+            Perception(model, scene) as perception,
+        ):
             h = perception.initial_density(np.random.default_rng(seed), **bandwidths)
     finally:
         scene.close()
@@ -419,13 +440,14 @@ def learn(
     root = object_dir(obj, out)
     initial_path = density_path(root, "initial")
     spec = RunSpec(
-        object=obj, mode="initial", run_dir=root / "initial", density_path=initial_path,
+        **_identity(obj), mode="initial", run_dir=root / "initial", density_path=initial_path,
         seed=seed, workers=workers, max_trials=cfg.learn.max_trials,
         successes=successes if successes is not None else cfg.learn.successes,
         config=run_config, **_runner(runner),
     )  # fmt: skip
     _refuse_existing(spec, resume)  # before building anything
-    initial = ensure_initial_density(obj, initial_path, run_config)
+    initial = ensure_initial_density(spec.object_source, initial_path, run_config,
+                                     progress=progress)  # fmt: skip
     with open_backend(backend, address) as chosen:
         summary, records = run_with_records(spec, resume=resume, progress=progress, backend=chosen)
     grasps = successful_grasps(records)
@@ -438,7 +460,7 @@ def learn(
     positions, quaternions = symmetric_images(
         np.array([g.position for g in grasps]),
         np.array([g.quaternion for g in grasps]),
-        load_object(obj).symmetries,
+        load_object(spec.object_source).symmetries,
     )
     empirical = GraspDensity.importance_weighted(
         positions, quaternions, initial, c=cfg.density.importance_c
@@ -477,7 +499,7 @@ def evaluate(
         if successes is not None:
             raise ConfigError("--best-achievable runs a number of --trials, not --successes")
         spec = RunSpec(
-            object=obj, mode="best_achievable", run_dir=root / "best_achievable",
+            **_identity(obj), mode="best_achievable", run_dir=root / "best_achievable",
             density_path=path, seed=seed, workers=workers,
             max_trials=max(cfg.evaluate.max_trials, 10 * (trials or cfg.best_achievable.trials)),
             trials=trials if trials is not None else cfg.best_achievable.trials,
@@ -487,7 +509,7 @@ def evaluate(
         if trials is not None:
             raise ConfigError("--trials goes with --best-achievable; use --successes")
         spec = RunSpec(
-            object=obj, mode="empirical", run_dir=root / "empirical", density_path=path,
+            **_identity(obj), mode="empirical", run_dir=root / "empirical", density_path=path,
             seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
             successes=successes if successes is not None else cfg.evaluate.successes,
             config=run_config, **_runner(runner),

@@ -12,7 +12,17 @@ from graspexp.findings import wilson
 from graspexp.objects import load_object
 from graspexp.stable_poses import stable_poses
 
-__all__ = ["axis_text", "ci_text", "pct", "reasons_text", "stable_of", "symmetries_of", "table_md"]
+__all__ = [
+    "axis_text",
+    "ci_text",
+    "model_of",
+    "note_sources",
+    "pct",
+    "reasons_text",
+    "stable_of",
+    "symmetries_of",
+    "table_md",
+]
 
 
 def ci_text(k: int, n: int) -> str:
@@ -48,10 +58,27 @@ def axis_text(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{c:.2f}" for c in v) + ")"
 
 
-def symmetries_of(obj: str, models: dict) -> tuple[np.ndarray, ...]:
+def model_of(obj: str, models: dict):
+    """The ObjectModel named `obj`, loaded once into `models` from its source (a user's YAML
+    path, noted as models[("source", obj)] by `note_sources`), else from configs/objects/."""
     if obj not in models:
-        models[obj] = load_object(obj)
-    return models[obj].symmetries
+        models[obj] = load_object(models.get(("source", obj), obj))
+    return models[obj]
+
+
+def note_sources(runs: dict, models: dict) -> dict:
+    """Note in `models` what loads each object of `runs` ({object: {row: RunData}}): the
+    `object_config` of its logs' headers (a user's object), if any; `models`."""
+    for obj, by in runs.items():
+        for rd in by.values():
+            source = (rd.header or {}).get("object_config")
+            if source:
+                models[("source", obj)] = source
+    return models
+
+
+def symmetries_of(obj: str, models: dict) -> tuple[np.ndarray, ...]:
+    return model_of(obj, models).symmetries
 
 
 def stable_of(obj: str, models: dict) -> list:

@@ -33,10 +33,17 @@ from graspexp.findings import (
     wilson,
 )
 from graspexp.fsm import load_default
-from graspexp.objects import load_object
 from graspexp.records import MODES, TrialRecord
 from graspexp.report import TableRow
-from graspexp.report_format import ci_text, pct, reasons_text, symmetries_of, table_md
+from graspexp.report_format import (
+    ci_text,
+    model_of,
+    note_sources,
+    pct,
+    reasons_text,
+    symmetries_of,
+    table_md,
+)
 from graspexp.report_perception import (
     pose_distribution_section,
     pose_section,
@@ -63,7 +70,7 @@ def write_report(out: str | Path, *, figures: bool = True) -> Path:
     for fmt, name in (("markdown", "table.md"), ("csv", "table.csv"), ("json", "table.json")):
         (out / name).write_text(report.format_table(rows, fmt))
     counts = {obj: {row: rd.counts for row, rd in by.items()} for obj, by in runs.items()}
-    models = {}
+    models = note_sources(runs, {})
     pictures = _draw_figures(out, runs, rows, models) if figures else []
     text = _report_text(out, runs, rows, counts, manifest, pictures, models)
     path = out / REPORT
@@ -85,7 +92,7 @@ def _draw_figures(out: Path, runs: Runs, rows: Sequence[TableRow], models: dict)
                 dens[kind] = GraspDensity.load(p)
         if not dens:
             continue
-        models[obj] = load_object(obj)
+        model_of(obj, models)
         name = f"projections_{obj}.png"
         projections_figure(models[obj].mesh, dens, out / name,
                            title=f"{obj}: density integrated over height")  # fmt: skip

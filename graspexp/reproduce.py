@@ -40,7 +40,7 @@ from graspexp import experiment, run_graph
 from graspexp.config import CONFIG_DIR, REPRODUCE_CONFIG, Profile, RowQuotas, load_reproduce
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.findings import num
-from graspexp.objects import object_config_path
+from graspexp.objects import object_identity
 from graspexp.records import MODES
 from graspexp.report_md import write_report
 from graspexp.run_data import MANIFEST, read_manifest
@@ -95,7 +95,8 @@ class _Session:
 
     def __init__(self, out: Path, manifest: dict, record: dict, seed: int, run_kwargs: dict,
                  say: Callable[[str], None], objs: list[str], profile: Profile,
-                 rows: list[str], prefix: str = "") -> None:  # fmt: skip
+                 rows: list[str], prefix: str = "",
+                 sources: Mapping[str, str] | None = None) -> None:  # fmt: skip
         self.out = out
         self.manifest_path = out / MANIFEST
         self.manifest = manifest
@@ -103,11 +104,19 @@ class _Session:
         self.seed = seed
         self.run_kwargs = run_kwargs
         self.objs, self.profile, self.rows = objs, profile, rows
+        self.sources = dict(sources or {})  # name -> what loads it (a YAML path), for users'
         self.prefix = prefix  # before each line said while sessions' steps run together
         self.concurrent = False
         self._say = say
         self.lock = threading.Lock()
         self.t0 = time.perf_counter()
+
+    def source(self, obj: str) -> str:
+        """What loads the object named `obj`: its YAML path, or the name of a shipped one."""
+        return self.sources.get(obj, obj)
+
+    def quotas(self, obj: str) -> RowQuotas:
+        return quotas_of(self.profile, obj)
 
     def say(self, line: str) -> None:
         with self.lock:
@@ -227,8 +236,9 @@ def _prepare(
     cfg, exp_path = load_reproduce(config)
     profile_name = "quick" if quick else "full"
     profile = cfg.profiles[profile_name]
-    objs = list(objects) if objects else list(cfg.objects)
-    _check_objects(objs, profile, profile_name)
+    sources = _check_objects(list(objects) if objects else list(cfg.objects), profile,
+                             profile_name)  # fmt: skip
+    objs = list(sources)
     if "initial" not in rows or any(r not in MODES for r in rows):
         raise ConfigError(f"rows {list(rows)}: expected 'initial' and any of {', '.join(MODES)}")
     rows = [m for m in MODES if m in rows]
@@ -248,8 +258,11 @@ def _prepare(
     manifest.setdefault("quotas", {})
     manifest.setdefault("seeds", {})
     for obj in objs:
-        manifest["quotas"][obj] = profile.quotas[obj].model_dump()
+        manifest["quotas"][obj] = quotas_of(profile, obj).model_dump()
         manifest["seeds"][obj] = {row: row_seed(seed, obj, row) for row in MODES}
+    users = {o: src for o, src in sources.items() if src != o}
+    if users:
+        manifest.setdefault("object_configs", {}).update(users)
     record = {"command": command, "workers": workers, "backend": backend.name,
               "objects": objs, "steps": [], "wall_s": 0.0}  # fmt: skip
     manifest["sessions"].append(record)
@@ -258,7 +271,7 @@ def _prepare(
     run_kwargs = dict(config=exp_path, workers=workers, resume=resume, progress=progress,
                       overrides=all_overrides, runner=runner, backend=backend)  # fmt: skip
     return _Session(out, manifest, record, seed, run_kwargs, log or (lambda line: None),
-                    objs, profile, rows, prefix)  # fmt: skip
+                    objs, profile, rows, prefix, sources)  # fmt: skip
 
 
 def _slots(backend: experiment.Backend, sessions: Sequence[_Session]) -> int:
@@ -278,7 +291,7 @@ def _run_sessions(sessions: Sequence[_Session], backend: experiment.Backend) -> 
     if slots <= 1:
         for session in sessions:
             for obj in session.objs:
-                _run_object(obj, session.out / obj, session.profile, session, session.rows)
+                _run_object(obj, session.out / obj, session, session.rows)
         return
     steps: list[run_graph.Step] = []
     stages: list[list[tuple[run_graph.Step, list[str]]]] = [[], [], []]
@@ -294,9 +307,7 @@ def _run_sessions(sessions: Sequence[_Session], backend: experiment.Backend) -> 
             for row in session.rows:
                 step = run_graph.Step(
                     f"{at} {row}",
-                    lambda o=obj, r=root, w=row, s=session: _run_row(
-                        o, r, w, s.profile.quotas[o], s
-                    ),
+                    lambda o=obj, r=root, w=row, s=session: _run_row(o, r, w, s.quotas(o), s),
                 )
                 need = [f"{at} initial density"] if row == "initial" else [f"{at} initial"]
                 stages[1 if row == "initial" else 2].append((step, need))
@@ -325,15 +336,35 @@ def _shared_say(sessions: Sequence[_Session]) -> Callable[[str], None]:
     return said
 
 
-def _check_objects(objs: Sequence[str], profile: Profile, profile_name: str) -> None:
-    """ConfigError unless each object has quotas in the profile and a config of its own."""
+DEFAULT_QUOTAS = "default"  # a profile's quotas for an object it does not name
+
+
+def quotas_of(profile: Profile, obj: str) -> RowQuotas:
+    """The profile's quotas of the object named `obj`, else its `default` quotas."""
+    quotas = profile.quotas.get(obj) or profile.quotas.get(DEFAULT_QUOTAS)
+    if quotas is None:
+        known = ", ".join(profile.quotas)
+        raise ConfigError(f"{obj!r}: no quotas in the profile and no default (known: {known})")
+    return quotas
+
+
+def _check_objects(objs: Sequence[str], profile: Profile, profile_name: str) -> dict[str, str]:
+    """{name: source} of the objects named (configs/objects/ names or YAML paths), in their
+    order; ConfigError unless each has a config, a name of its own and quotas in the profile
+    (its own or the profile's `default`)."""
     if not objs:
         raise ConfigError("--objects: no object named")
+    sources: dict[str, str] = {}
     for obj in objs:
-        if obj not in profile.quotas:
+        name, source = object_identity(obj)
+        if name in sources and sources[name] != source:
+            raise ConfigError(f"--objects: two objects are named {name!r} ({sources[name]}, "
+                              f"{source}); give one another name (key: name)")  # fmt: skip
+        if name not in profile.quotas and DEFAULT_QUOTAS not in profile.quotas:
             known = ", ".join(profile.quotas)
-            raise ConfigError(f"{obj!r}: no quotas in profile {profile_name!r} (known: {known})")
-        object_config_path(obj)
+            raise ConfigError(f"{name!r}: no quotas in profile {profile_name!r} (known: {known})")
+        sources[name] = source
+    return sources
 
 
 def _open_manifest(
@@ -363,13 +394,11 @@ def _open_manifest(
     return manifest
 
 
-def _run_object(
-    obj: str, root: Path, profile: Profile, session: _Session, rows: Sequence[str] = MODES
-) -> None:
+def _run_object(obj: str, root: Path, session: _Session, rows: Sequence[str] = MODES) -> None:
     """One object's protocol in `root`: its initial density, then each of `rows` in turn."""
     _initial_density(obj, root, session)
     for row in rows:
-        _run_row(obj, root, row, profile.quotas[obj], session)
+        _run_row(obj, root, row, session.quotas(obj), session)
 
 
 def initial_density_file(obj: str, config) -> bytes:
@@ -390,13 +419,15 @@ def _initial_density(obj: str, root: Path, session: _Session, call: Callable | N
     if not skipped:
         session.say(f"{obj}: visual model and initial density")
         kw = session.run_kwargs
+        source = session.source(obj)
         *_, run_config = experiment._setup(
-            obj, kw["config"], session.profile.overrides, session.seed, kw["workers"]
+            source, kw["config"], session.profile.overrides, session.seed, kw["workers"]
         )
         if call is None:
-            experiment.ensure_initial_density(obj, initial_path, run_config)
+            experiment.ensure_initial_density(source, initial_path, run_config,
+                                              progress=kw["progress"])  # fmt: skip
         else:
-            data = call(initial_density_file, obj, run_config, name=f"graspexp {obj} h")
+            data = call(initial_density_file, source, run_config, name=f"graspexp {obj} h")
             initial_path.parent.mkdir(parents=True, exist_ok=True)
             tmp = initial_path.with_suffix(".npz.tmp")
             tmp.write_bytes(data)
@@ -424,7 +455,9 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
     common = session.run_kwargs
     if row == "initial":
         try:
-            summary = experiment.learn(obj, out=root, seed=s, successes=quota, **common)
+            summary = experiment.learn(
+                session.source(obj), out=root, seed=s, successes=quota, **common
+            )
         except GraspexpError:
             if _successes(root / row) != 0:
                 raise
@@ -434,10 +467,12 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
             session.step(obj, row, t0)
             return
     elif row == "empirical":
-        summary = experiment.evaluate(obj, out=root, seed=s, successes=quota, **common)
+        summary = experiment.evaluate(
+            session.source(obj), out=root, seed=s, successes=quota, **common
+        )
     else:
         summary = experiment.evaluate(
-            obj, best_achievable=True, out=root, seed=s, trials=quota, **common
+            session.source(obj), best_achievable=True, out=root, seed=s, trials=quota, **common
         )
     line = _summary_line(summary)
     session.say(f"{obj} {row} done:{line[1:]}" if session.concurrent else line)

@@ -116,7 +116,7 @@ class GraspTrials:
         self.platform = spec.config.platform
         self.fsm = StateMachine.from_yaml(spec.config.fsm)
         self.mode = spec.mode
-        self.obj = load_object(spec.object)
+        self.obj = load_object(spec.object_source)
         self.scene = build_scene(self.obj, self.platform)
         # Each trial hands the robot its own generator (`run`); until the first, the chain's.
         chain_rng = np.random.default_rng([spec.seed, worker])

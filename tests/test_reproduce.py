@@ -106,8 +106,12 @@ def test_row_seeds_are_distinct_and_stable():
 
 
 def test_unknown_objects_are_one_line_errors(tmp_path):
-    with pytest.raises(ConfigError, match="no quotas"):
+    with pytest.raises(ConfigError, match="no object named 'teapot'"):
         reproduce.reproduce(tmp_path / "o", objects=["teapot"], quick=True)
+    # A profile without default quotas takes only the objects it names.
+    with pytest.raises(ConfigError, match="'knife': no quotas in profile 'quick'"):
+        reproduce.reproduce(tmp_path / "o", objects=["knife"], quick=True,
+                            config=_quick_config(tmp_path))  # fmt: skip
 
 
 # --------------------------------------------------------------------------- the report
