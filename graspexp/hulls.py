@@ -10,7 +10,10 @@ coacd runs in a child process, stopped after `CoacdConfig.time_limit_s` (MeshErr
 remedy), with a spinner on a terminal. A mesh that is not watertight (a scan with gaps, a
 surface with fins: what `meshes.read_mesh` could not close) is remeshed first by coacd's own
 manifold preprocessing (`preprocess_mode: auto` means on for it), whose voxel grid of
-`preprocess_resolution` cells gives the open surface a wall about one cell thick.
+`preprocess_resolution` cells gives the open surface a wall about one cell thick. A remeshed
+surface is thin-walled and concave, which coacd's defaults decompose in many minutes: for it,
+the keys the YAML leaves out take OPEN_MESH_DEFAULTS (a coarser grid and fewer, coarser
+pieces; about a minute for a mug), and the cache key covers the parameters in effect.
 """
 
 from __future__ import annotations
@@ -35,6 +38,18 @@ __all__ = ["convex_decomposition", "hull_cache_key", "union_inertia"]
 MIN_HULL_VOLUME = 1e-10  # m^3: coacd pieces smaller than this are dropped
 HULL_CACHE_VERSION = 1  # bump when the hull post-processing changes
 NOT_KEYED = {"time_limit_s"}  # CoacdConfig keys that do not change the hulls
+#: CoacdConfig defaults for a mesh that is not watertight (keys its YAML does not set).
+OPEN_MESH_DEFAULTS = {"preprocess_resolution": 30, "threshold": 0.05, "mcts_iterations": 60,
+                      "max_convex_hull": 16}  # fmt: skip
+
+
+def effective_params(mesh: trimesh.Trimesh, params: CoacdConfig) -> CoacdConfig:
+    """The parameters coacd runs with: `params`, and for a mesh that is not watertight
+    OPEN_MESH_DEFAULTS in place of the keys not set explicitly (`model_fields_set`)."""
+    if mesh.is_watertight:
+        return params
+    unset = {k: v for k, v in OPEN_MESH_DEFAULTS.items() if k not in params.model_fields_set}
+    return params.model_copy(update=unset)
 
 
 def _keyed(params: CoacdConfig) -> dict:
@@ -63,10 +78,12 @@ def convex_decomposition(
 
     The cache file is `<name>-<hull_cache_key>.npz`; any file with that key is reused,
     whatever its name. Each piece is a closed convex hull of at most `params.max_vertices`
-    vertices. `progress`: the spinner while coacd runs (None: on a terminal). MeshError when
+    vertices; `params` as `effective_params` makes them for the mesh. `progress`: the spinner
+    while coacd runs (None: on a terminal). MeshError when
     coacd runs past `params.time_limit_s`, fails, or gives no solid piece.
     """
     cache_dir = Path(cache_dir)
+    params = effective_params(mesh, params)
     key = hull_cache_key(mesh, params)
     for file in sorted(cache_dir.glob(f"*-{key}.npz")):
         try:

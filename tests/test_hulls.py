@@ -183,3 +183,15 @@ def test_coacd_past_its_time_limit_is_a_one_line_error_with_the_remedy(tmp_path)
 def test_the_time_limit_is_not_part_of_the_cache_key():
     box = trimesh.creation.box(extents=[0.02, 0.03, 0.04])
     assert hull_cache_key(box, CoacdConfig(time_limit_s=5)) == hull_cache_key(box, CoacdConfig())
+
+
+def test_an_open_mesh_gets_the_open_mesh_defaults_for_the_keys_its_yaml_leaves_out():
+    open_box, box = open_box_with_fin(), trimesh.creation.box(extents=[0.02, 0.03, 0.04])
+    assert hulls.effective_params(box, CoacdConfig()) == CoacdConfig()
+    got = hulls.effective_params(open_box, CoacdConfig())
+    assert got == CoacdConfig(**hulls.OPEN_MESH_DEFAULTS)
+    mine = hulls.effective_params(open_box, CoacdConfig(threshold=0.03))
+    assert mine.threshold == 0.03 and mine.preprocess_resolution == 30
+    # The key covers what coacd ran with: an explicit default is not an unset key.
+    cache_keys = {hull_cache_key(open_box, p) for p in (got, mine)}
+    assert len(cache_keys) == 2
