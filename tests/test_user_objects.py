@@ -12,7 +12,7 @@ import trimesh
 from object_helpers import write_yaml
 from test_reproduce import _initial, make_fake
 
-from graspexp import experiment, objects, reproduce
+from graspexp import experiment, objects, replay, reproduce
 from graspexp.density import GraspDensity
 from graspexp.log import scan
 
@@ -61,6 +61,8 @@ def test_learn_on_a_yaml_reports_the_objects_name(user_objects, tmp_path, monkey
     assert json.loads(Path(summary["summary_path"]).read_text())["object"] == "milk"
     header = scan(Path(summary["log_path"])).header
     assert header["object"] == "milk" and header["object_config"] == str(a.resolve())
+    mesh = replay._object_mesh(header)  # what `graspexp replay` draws
+    assert mesh is not None and len(mesh.faces) == 12
     assert "| milk " in experiment.table([Path("runs")])
     assert Path(summary["density_path"]).is_file()
 
@@ -109,3 +111,20 @@ def test_two_objects_of_one_name_are_refused(user_objects, tmp_path):
                                                "mass": 0.1})  # fmt: skip
     with pytest.raises(reproduce.ConfigError, match="two objects are named 'milk'"):
         reproduce.reproduce(tmp_path / "o", objects=[str(a), str(twin)], quick=True)
+
+
+def test_the_example_objects_load_from_their_yaml(tmp_path):
+    """examples/objects/: the box and the bottle (symmetric every 45 deg: 8 rotations) load;
+    the mug's mesh is open and cannot be closed by filling holes (its hulls, remeshed, take a
+    minute: tests/test_hulls.py checks that path on a small open box)."""
+    from graspexp.meshes import read_mesh
+
+    folder = REPO / "examples" / "objects"
+    box = objects.load_object(folder / "box.yaml", cache_dir=tmp_path, progress=False)
+    bottle = objects.load_object(folder / "bottle.yaml", cache_dir=tmp_path, progress=False)
+    assert (box.name, len(box.symmetries)) == ("box", 2)
+    assert (bottle.name, len(bottle.symmetries)) == ("bottle", 8)
+    assert box.mesh.extents.max() < 0.12 and bottle.mesh.extents[:2].max() < 0.07  # the stroke
+    with pytest.warns(UserWarning, match="cannot be filled"):
+        mug = read_mesh(folder / "mug.stl")
+    assert not mug.is_watertight
