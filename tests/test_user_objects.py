@@ -128,3 +128,14 @@ def test_the_example_objects_load_from_their_yaml(tmp_path):
     with pytest.warns(UserWarning, match="cannot be filled"):
         mug = read_mesh(folder / "mug.stl")
     assert not mug.is_watertight
+
+
+def test_a_slow_step_shows_its_label_only_when_progress_is_on(capsys):
+    from graspexp.run_progress import step_progress
+
+    with step_progress("mug: convex decomposition (coacd)", False, limit_s=300):
+        pass
+    assert capsys.readouterr().err == ""
+    with step_progress("mug: convex decomposition (coacd)", True, limit_s=300):
+        pass
+    assert "mug: convex decomposition (coacd) (limit 300 s)" in capsys.readouterr().err
