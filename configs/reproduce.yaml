@@ -13,7 +13,8 @@ profiles:
       pan:    {initial_successes: 200, empirical_successes: 100, best_achievable_trials: 138}
       knife:  {initial_successes: 100, empirical_successes: 100, best_achievable_trials: 223}
       basket: {initial_successes: 151, empirical_successes: 100, best_achievable_trials: 112}
-      default: {initial_successes: 100, empirical_successes: 100, best_achievable_trials: 100}  # a user's object (--objects mug.yaml)
+    # A user's object (--objects path/to/mug.yaml), which `quotas` does not name.
+    default_quotas: {initial_successes: 100, empirical_successes: 100, best_achievable_trials: 100}
     # Caps far above the trials the quotas take (about 17,000 for the pan's initial row at
     # its ~1.2% success per trial), so that every quota is met.
     overrides: [learn.max_trials=40000, evaluate.max_trials=8000]
@@ -22,5 +23,5 @@ profiles:
       pan:    {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
       knife:  {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
       basket: {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
-      default: {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
+    default_quotas: {initial_successes: 3, empirical_successes: 2, best_achievable_trials: 3}
     overrides: [learn.max_trials=300, evaluate.max_trials=300]

@@ -503,9 +503,11 @@ class RowQuotas(Frozen):
 
 
 class Profile(Frozen):
-    """A set of quotas and the experiment overrides that go with them."""
+    """A set of quotas and the experiment overrides that go with them; `default_quotas` for
+    an object that `quotas` does not name (a user's: `reproduce --objects mug.yaml`)."""
 
     quotas: dict[str, RowQuotas]
+    default_quotas: RowQuotas | None = None
     overrides: tuple[str, ...] = ()
 
 

@@ -186,8 +186,8 @@ def _too_slow(mesh: trimesh.Trimesh, params: CoacdConfig, name: str) -> str:
         f"{params.time_limit_s:g} s{open_mesh}: close the mesh (walls with a thickness, no "
         "gaps), or make the decomposition coarser in the object's YAML (for example coacd: "
         f"{{threshold: {max(0.05, 2 * params.threshold):g}, preprocess_resolution: "
-        f"{min(30, params.preprocess_resolution)}, mcts_iterations: "
-        f"{min(60, params.mcts_iterations)}}}), or raise coacd.time_limit_s"
+        f"{max(10, min(30, int(0.7 * params.preprocess_resolution)))}, mcts_iterations: "
+        f"{max(1, min(60, params.mcts_iterations // 2))}}}), or raise coacd.time_limit_s"
     )
 
 

@@ -336,12 +336,9 @@ def _shared_say(sessions: Sequence[_Session]) -> Callable[[str], None]:
     return said
 
 
-DEFAULT_QUOTAS = "default"  # a profile's quotas for an object it does not name
-
-
 def quotas_of(profile: Profile, obj: str) -> RowQuotas:
-    """The profile's quotas of the object named `obj`, else its `default` quotas."""
-    quotas = profile.quotas.get(obj) or profile.quotas.get(DEFAULT_QUOTAS)
+    """The profile's quotas of the object named `obj`, else its `default_quotas`."""
+    quotas = profile.quotas.get(obj) or profile.default_quotas
     if quotas is None:
         known = ", ".join(profile.quotas)
         raise ConfigError(f"{obj!r}: no quotas in the profile and no default (known: {known})")
@@ -351,7 +348,7 @@ def quotas_of(profile: Profile, obj: str) -> RowQuotas:
 def _check_objects(objs: Sequence[str], profile: Profile, profile_name: str) -> dict[str, str]:
     """{name: source} of the objects named (configs/objects/ names or YAML paths), in their
     order; ConfigError unless each has a config, a name of its own and quotas in the profile
-    (its own or the profile's `default`)."""
+    (its own or the profile's `default_quotas`)."""
     if not objs:
         raise ConfigError("--objects: no object named")
     sources: dict[str, str] = {}
@@ -360,7 +357,7 @@ def _check_objects(objs: Sequence[str], profile: Profile, profile_name: str) -> 
         if name in sources and sources[name] != source:
             raise ConfigError(f"--objects: two objects are named {name!r} ({sources[name]}, "
                               f"{source}); give one another name (key: name)")  # fmt: skip
-        if name not in profile.quotas and DEFAULT_QUOTAS not in profile.quotas:
+        if name not in profile.quotas and profile.default_quotas is None:
             known = ", ".join(profile.quotas)
             raise ConfigError(f"{name!r}: no quotas in profile {profile_name!r} (known: {known})")
         sources[name] = source
