@@ -177,6 +177,13 @@ def reproduce_cmd(
     backend: str = BackendOpt,
     address: str = AddressOpt,
     seeds: int = typer.Option(None, "--seeds", metavar="N", help=SEEDS_HELP),
+    initial: str = typer.Option(
+        None,
+        "--initial",
+        metavar="teacher",
+        help="Also learn each object from the teacher's density (teacher/), compared in the "
+        "report with the vision-initialised learning.",
+    ),
 ) -> None:
     """The paper's whole experiment (Figure 15 quotas) for each object, then report.md."""
     from graspexp.reproduce import reproduce
@@ -184,7 +191,7 @@ def reproduce_cmd(
     names = [o.strip() for o in objects.split(",") if o.strip()] if objects else None
     kwargs = dict(objects=names, workers=workers, quick=quick, resume=resume, config=config,
                   progress=progress, command="graspexp " + " ".join(sys.argv[1:]),
-                  log=typer.echo, backend=backend, address=address)  # fmt: skip
+                  log=typer.echo, backend=backend, address=address, initial=initial)  # fmt: skip
     if seeds is None:
         typer.echo(f"report: {reproduce(out, seed=seed, **kwargs)}")
         return

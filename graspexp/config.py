@@ -522,6 +522,7 @@ class ReproduceConfig(Frozen):
     objects: tuple[str, ...] = ("pan", "knife", "basket")
     seed: int = 0
     workers: Annotated[int, Field(ge=1, le=64)] = 2
+    teacher_grasps: PositiveInt = 300  # reproduce --initial teacher: antipodal grasps per object
     profiles: dict[str, Profile]
 
 

@@ -299,6 +299,11 @@ def summarize_run(
 # --------------------------------------------------------------------------- the commands
 
 DENSITY_DIR = "densities"
+REPRODUCE_MANIFEST = "reproduce.json"
+"""The protocol's record in a `graspexp reproduce` folder (graspexp.reproduce)."""
+TEACHER_DIR = "teacher"
+"""In a reproduce folder, the teacher-initialised runs (`reproduce --initial teacher`):
+`teacher/<object>/{initial,empirical}/`, apart from the vision rows."""
 
 
 def object_dir(obj: str, out: Path | None) -> Path:
@@ -548,14 +553,18 @@ def evaluate(
 
 
 def find_logs(paths: list[Path]) -> list[Path]:
-    """Every run log under the given run or object folders (or the logs themselves)."""
+    """Every run log under the given run or object folders (or the logs themselves). A
+    reproduce folder's teacher-initialised runs (TEACHER_DIR) are left out of it: they are
+    not rows of its Figure 15 table (name that folder itself for theirs)."""
     found: list[Path] = []
     for p in paths:
         p = Path(p)
         if p.is_file():
             found.append(p)
         elif p.is_dir():
-            found += sorted(p.rglob(LOG_NAME))
+            apart = p / TEACHER_DIR if (p / REPRODUCE_MANIFEST).is_file() else None
+            found += sorted(log for log in p.rglob(LOG_NAME)
+                            if apart is None or not log.is_relative_to(apart))  # fmt: skip
         else:
             raise GraspexpError(f"{p}: no such run folder or log")
     if not found:

@@ -43,6 +43,7 @@ from graspexp.report_perception import (
     resting_finding,
     resting_section,
 )
+from graspexp.report_teacher import teacher_runs, teacher_section
 from graspexp.run_data import MANIFEST, RunData, Runs, collect, read_manifest
 
 REPORT = "report.md"
@@ -95,6 +96,7 @@ def _draw_figures(out: Path, runs: Runs, rows: Sequence[TableRow], models: dict)
 
 def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
     cl = claims(counts)
+    teacher = teacher_runs(out)
     sections = (
         _header(out, manifest),
         _figure15_section(runs, rows),
@@ -111,8 +113,9 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
         pose_section(runs, models),
         resting_section(runs, models),
         _findings_section(runs, models),
+        teacher_section(out, runs, teacher, manifest),
         _figures_section(pictures),
-        _cost_section(runs, manifest),
+        _cost_section(runs, manifest, teacher),
     )
     return "\n".join(line for lines in sections for line in lines) + "\n"
 
@@ -388,26 +391,31 @@ def _figures_section(pictures: Sequence[tuple[str, str]]) -> list[str]:
 _TIMING_KEYS = ("physics_s", "perception_s", "planning_s", "logging_s")
 
 
-def _cost_section(runs: Runs, manifest: Mapping | None) -> list[str]:
-    """Wall time of the protocol, each run's wall time and rate, and where the time went."""
+def _cost_section(runs: Runs, manifest: Mapping | None, teacher: Runs | None = None) -> list[str]:
+    """Wall time of the protocol, each run's wall time and rate (the teacher-initialised
+    runs' too), and where the time went."""
     total = dict.fromkeys(_TIMING_KEYS, 0.0)
     trial_wall = 0.0
     n_trials = 0
     body = []
     run_wall = 0.0
-    for obj, by in runs.items():
-        for row, rd in by.items():
-            sm = rd.summary or {}
-            t = sm.get("timing") or {}
-            for k in _TIMING_KEYS:
-                total[k] += float(t.get(k, 0.0))
-            trial_wall += float(sm.get("trial_wall_s") or 0.0)
-            n_trials += len(rd.records)
-            wall = sm.get("wall_s")
-            run_wall += float(wall or 0.0)
-            tps = sm.get("trials_per_s")
-            body.append([obj, report.ROW_TITLES[row], str(len(rd.records)), num(wall, 1),
-                         num(tps, 2), str(sm.get("workers", "–"))])  # fmt: skip
+    every = [(obj, row, rd) for obj, by in runs.items() for row, rd in by.items()]
+    every += [(obj, f"teacher {row}", rd) for obj, by in (teacher or {}).items()
+              for row, rd in by.items()]  # fmt: skip
+    titles = dict(report.ROW_TITLES)
+    titles.update({f"teacher {k}": f"teacher: {v}" for k, v in report.ROW_TITLES.items()})
+    for obj, row, rd in every:
+        sm = rd.summary or {}
+        t = sm.get("timing") or {}
+        for k in _TIMING_KEYS:
+            total[k] += float(t.get(k, 0.0))
+        trial_wall += float(sm.get("trial_wall_s") or 0.0)
+        n_trials += len(rd.records)
+        wall = sm.get("wall_s")
+        run_wall += float(wall or 0.0)
+        tps = sm.get("trials_per_s")
+        body.append([obj, titles[row], str(len(rd.records)), num(wall, 1),
+                     num(tps, 2), str(sm.get("workers", "–"))])  # fmt: skip
     L = ["## Cost", "", *_wall_lines(manifest, n_trials, run_wall), ""]
     L += table_md(["object", "row", "trials", "wall (s, last session)", "trials/s", "workers"],
                    body)  # fmt: skip
@@ -424,20 +432,30 @@ def _wall_lines(manifest: Mapping | None, n_trials: int, run_wall: float) -> lis
                 f"{run_wall:.1f} s, {n_trials} trials"
                 + (f", {n_trials / run_wall:.2f} trials/s" if run_wall else "")]  # fmt: skip
     wall = float(sum(s.get("wall_s") or 0.0 for s in manifest["sessions"]))
-    steps_total = float(
-        sum(
-            st["wall_s"]
-            for s in manifest["sessions"]
-            for st in s.get("steps", [])
-            if st["step"] == "initial_density"
+
+    def steps_total(name: str) -> float:
+        return float(
+            sum(
+                st["wall_s"]
+                for s in manifest["sessions"]
+                for st in s.get("steps", [])
+                if st["step"] == name
+            )
         )
-    )
+
     sessions = len(manifest["sessions"])
-    return [f"- wall time of the protocol: {wall:.1f} s ({wall / 60:.1f} min) over "
-            f"{sessions} session{'s' if sessions > 1 else ''}, "
-            f"{n_trials} trials (planner rejections and ignored trials included): "
-            f"{n_trials / wall:.2f} trials/s" if wall else "- wall time: –",
-            f"- visual models and initial densities: {steps_total:.1f} s"]  # fmt: skip
+    L = [
+        f"- wall time of the protocol: {wall:.1f} s ({wall / 60:.1f} min) over "
+        f"{sessions} session{'s' if sessions > 1 else ''}, "
+        f"{n_trials} trials (planner rejections and ignored trials included): "
+        f"{n_trials / wall:.2f} trials/s"
+        if wall
+        else "- wall time: –",
+        f"- visual models and initial densities: {steps_total('initial_density'):.1f} s",
+    ]
+    if manifest.get("initial") == "teacher":
+        L.append(f"- the teacher's grasps and densities: {steps_total('teacher_density'):.1f} s")
+    return L
 
 
 def _time_split(total: Mapping[str, float], trial_wall: float, n_trials: int) -> list[str]:

@@ -21,6 +21,17 @@ at once (Ray: `parallel_runs`) gets every step as soon as what it needs has fini
 (run_graph.py), the initial densities as tasks of their own (`call`), and `reproduce_all` does
 so across the reproductions of a sweep or an ablation; each run's log and summary are the
 same files either way, written here from the trials that come back.
+
+`initial="teacher"` (`reproduce --initial teacher`) adds, per object, a teacher-initialised
+learning beside the vision one, so that the report can compare their learning speed: the
+teacher's antipodal grasps on the mesh (teacher.py, `teacher_grasps` of them, seeded by
+teacher_seed) and their density (grasp_file.density_from_grasps), written to
+`<out>/teacher/<object>/grasps.csv` and `densities/teacher.npz`; learning from that density
+(experiment.learn's `initial`) and the empirical row, with the vision rows' quotas and row
+seeds, in `<out>/teacher/<object>/{initial,empirical}/`. They are apart from the vision rows:
+the Figure 15 table, `graspexp table <out>` and the claims do not count them
+(report_teacher.py compares the two). The manifest records `initial: teacher`, and --resume
+continues the teacher's steps too, with or without --initial.
 """
 
 from __future__ import annotations
@@ -40,17 +51,29 @@ from graspexp import experiment, run_graph
 from graspexp.config import CONFIG_DIR, REPRODUCE_CONFIG, Profile, RowQuotas, load_reproduce
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.findings import num
-from graspexp.objects import object_config_path
+from graspexp.grasp_file import density_from_grasps, read_grasps, write_grasps
+from graspexp.objects import load_object, object_config_path
 from graspexp.records import MODES
 from graspexp.report_md import write_report
 from graspexp.run_data import MANIFEST, read_manifest
+from graspexp.teacher import antipodal_grasps
 
 FORMAT = "graspexp.reproduce/1"
+INITIALS = ("teacher",)
+"""The values of `initial` (reproduce --initial): what initialises a learning of its own."""
+TEACHER_ROWS = ("initial", "empirical")
+"""The rows run from the teacher's density (of those asked for)."""
 
 
 def row_seed(seed: int, obj: str, row: str) -> int:
     """The run seed of one object's row: an independent stream per (seed, object, row)."""
     key = [int(seed) & 0xFFFFFFFF, zlib.crc32(obj.encode()), MODES.index(row)]
+    return int(np.random.SeedSequence(key).generate_state(1, np.uint32)[0])
+
+
+def teacher_seed(seed: int, obj: str) -> int:
+    """The seed of the object's teacher grasps: a stream apart from its rows' (row_seed)."""
+    key = [int(seed) & 0xFFFFFFFF, zlib.crc32(obj.encode()), len(MODES)]
     return int(np.random.SeedSequence(key).generate_state(1, np.uint32)[0])
 
 
@@ -95,7 +118,8 @@ class _Session:
 
     def __init__(self, out: Path, manifest: dict, record: dict, seed: int, run_kwargs: dict,
                  say: Callable[[str], None], objs: list[str], profile: Profile,
-                 rows: list[str], prefix: str = "") -> None:  # fmt: skip
+                 rows: list[str], prefix: str = "", teacher_grasps: int | None = None,
+                 ) -> None:  # fmt: skip
         self.out = out
         self.manifest_path = out / MANIFEST
         self.manifest = manifest
@@ -103,6 +127,7 @@ class _Session:
         self.seed = seed
         self.run_kwargs = run_kwargs
         self.objs, self.profile, self.rows = objs, profile, rows
+        self.teacher_grasps = teacher_grasps  # None: no teacher-initialised learning
         self.prefix = prefix  # before each line said while sessions' steps run together
         self.concurrent = False
         self._say = say
@@ -141,6 +166,7 @@ def reproduce(
     overrides: Sequence[str] = (),
     backend: str | experiment.Backend = "local",
     address: str | None = None,
+    initial: str | None = None,
 ) -> Path:
     """Run the protocol (module docstring) into `out`, then write the report; its path.
 
@@ -153,11 +179,12 @@ def reproduce(
     `backend`, `address`: where the runs' chains run (experiment.make_backend), one backend
     (one Ray instance or connection) for all of them. A run that fails on a backend that runs
     several at once is reported in one line while the others go on; then GraspexpError, and
-    no report until --resume has finished them.
+    no report until --resume has finished them. `initial`: None, or "teacher" for a
+    teacher-initialised learning beside the vision one (module docstring).
     """
     kwargs = dict(objects=objects, workers=workers, seed=seed, quick=quick, resume=resume,
                   config=config, progress=progress, runner=runner, command=command, log=log,
-                  rows=rows, overrides=overrides)  # fmt: skip
+                  rows=rows, overrides=overrides, initial=initial)  # fmt: skip
     with experiment.open_backend(backend, address) as chosen:
         session = _prepare(Path(out), chosen, **kwargs)
         _run_sessions([session], chosen)
@@ -221,9 +248,15 @@ def _prepare(
     rows: Sequence[str] = MODES,
     overrides: Sequence[str] = (),
     prefix: str = "",
+    initial: str | None = None,
 ) -> _Session:
     """Check reproduce's arguments and open (or continue) the folder's manifest: the session
     whose steps `_run_sessions` runs."""
+    if initial is not None and initial not in INITIALS:
+        raise ConfigError(
+            f"--initial {initial!r}: expected {' or '.join(map(repr, INITIALS))} (without "
+            "--initial, learning starts from the vision density only)"
+        )
     cfg, exp_path = load_reproduce(config)
     profile_name = "quick" if quick else "full"
     profile = cfg.profiles[profile_name]
@@ -242,6 +275,9 @@ def _prepare(
     manifest["overrides"] = all_overrides
     manifest["rows"] = rows
     manifest["command"] = command or manifest.get("command")
+    teacher = initial == "teacher" or manifest.get("initial") == "teacher"
+    if teacher:
+        manifest["initial"] = "teacher"
     for obj in objs:
         if obj not in manifest["objects"]:
             manifest["objects"].append(obj)
@@ -258,7 +294,8 @@ def _prepare(
     run_kwargs = dict(config=exp_path, workers=workers, resume=resume, progress=progress,
                       overrides=all_overrides, runner=runner, backend=backend)  # fmt: skip
     return _Session(out, manifest, record, seed, run_kwargs, log or (lambda line: None),
-                    objs, profile, rows, prefix)  # fmt: skip
+                    objs, profile, rows, prefix,
+                    cfg.teacher_grasps if teacher else None)  # fmt: skip
 
 
 def _slots(backend: experiment.Backend, sessions: Sequence[_Session]) -> int:
@@ -300,6 +337,8 @@ def _run_sessions(sessions: Sequence[_Session], backend: experiment.Backend) -> 
                 )
                 need = [f"{at} initial density"] if row == "initial" else [f"{at} initial"]
                 stages[1 if row == "initial" else 2].append((step, need))
+            if session.teacher_grasps is not None:
+                _teacher_steps(obj, session, backend, stages)
     index: dict[str, int] = {}
     for stage in stages:  # earlier stages first: among ready steps, the longest paths start
         for step, need in stage:
@@ -312,6 +351,22 @@ def _run_sessions(sessions: Sequence[_Session], backend: experiment.Backend) -> 
             f"{len(failed)} of {len(steps)} steps failed ({'; '.join(failed)}), the others "
             "finished: run the same command with --resume to continue"
         )
+
+
+def _teacher_steps(obj: str, session: _Session, backend: experiment.Backend,
+                   stages: list[list[tuple[run_graph.Step, list[str]]]]) -> None:  # fmt: skip
+    """The object's teacher steps for the graph: the teacher's density (a task of the
+    backend's, as the initial density), then its rows, each needing the one before."""
+    at = f"{session.prefix}{obj} teacher"
+    root = session.out / experiment.TEACHER_DIR / obj
+    stages[0].append((run_graph.Step(
+        f"{at} density", lambda: _teacher_density(obj, root, session, backend.call)
+    ), []))  # fmt: skip
+    need = f"{at} density"
+    for row in _teacher_rows(session.rows):
+        step = run_graph.Step(f"{at} {row}", lambda w=row: _teacher_row(obj, root, w, session))
+        stages[1 if row == "initial" else 2].append((step, [need]))
+        need = f"{at} {row}"
 
 
 def _shared_say(sessions: Sequence[_Session]) -> Callable[[str], None]:
@@ -366,10 +421,21 @@ def _open_manifest(
 def _run_object(
     obj: str, root: Path, profile: Profile, session: _Session, rows: Sequence[str] = MODES
 ) -> None:
-    """One object's protocol in `root`: its initial density, then each of `rows` in turn."""
+    """One object's protocol in `root`: its initial density, then each of `rows` in turn;
+    then, when the session has a teacher, the teacher's density and rows."""
     _initial_density(obj, root, session)
     for row in rows:
         _run_row(obj, root, row, profile.quotas[obj], session)
+    if session.teacher_grasps is None:
+        return
+    teacher_root = session.out / experiment.TEACHER_DIR / obj
+    _teacher_density(obj, teacher_root, session)
+    for row in _teacher_rows(rows):
+        _teacher_row(obj, teacher_root, row, session)
+
+
+def _teacher_rows(rows: Sequence[str]) -> list[str]:
+    return [r for r in TEACHER_ROWS if r in rows]
 
 
 def initial_density_file(obj: str, config) -> bytes:
@@ -404,34 +470,40 @@ def _initial_density(obj: str, root: Path, session: _Session, call: Callable | N
     session.step(obj, "initial_density", t0, skipped)
 
 
-def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Session) -> None:
+def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Session,
+             initial: Path | None = None, name: str | None = None,
+             who: str | None = None) -> None:  # fmt: skip
     """One row's run, skipped when it has finished or when no empirical density was learned
-    (the initial row had no success)."""
+    (the initial row had no success). initial: the density file the learning explores from
+    (experiment.learn's), None for the vision one; name: the step's (default: the row); who:
+    the run's name in the lines said (default: the object)."""
     key, quota = quotas.of(row)
+    name, who = name or row, who or obj
     t0 = time.perf_counter()
     empirical = experiment.density_path(root, "empirical").is_file()
     if row != "initial" and not empirical:
-        session.step(obj, row, t0, skipped=True)
+        session.step(obj, name, t0, skipped=True)
         return
     done = _finished(root / row, key, quota)
     if row == "initial":
         done = done and (empirical or _successes(root / row) == 0)
     if done:
-        session.step(obj, row, t0, skipped=True)
+        session.step(obj, name, t0, skipped=True)
         return
-    session.say(f"{obj}: {row} ({quota} {key})")
+    session.say(f"{who}: {row} ({quota} {key})")
     s = row_seed(session.seed, obj, row)
     common = session.run_kwargs
     if row == "initial":
+        given = {} if initial is None else {"initial": initial}
         try:
-            summary = experiment.learn(obj, out=root, seed=s, successes=quota, **common)
+            summary = experiment.learn(obj, out=root, seed=s, successes=quota, **given, **common)
         except GraspexpError:
             if _successes(root / row) != 0:
                 raise
             line = _summary_line(_read_summary(root / row))
-            session.say(f"{obj} {row} done:{line[1:]}" if session.concurrent else line)
-            session.say(f"{obj}: no success, so no empirical density: its other rows are not run")
-            session.step(obj, row, t0)
+            session.say(f"{who} {row} done:{line[1:]}" if session.concurrent else line)
+            session.say(f"{who}: no success, so no empirical density: its other rows are not run")
+            session.step(obj, name, t0)
             return
     elif row == "empirical":
         summary = experiment.evaluate(obj, out=root, seed=s, successes=quota, **common)
@@ -440,5 +512,73 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
             obj, best_achievable=True, out=root, seed=s, trials=quota, **common
         )
     line = _summary_line(summary)
-    session.say(f"{obj} {row} done:{line[1:]}" if session.concurrent else line)
-    session.step(obj, row, t0)
+    session.say(f"{who} {row} done:{line[1:]}" if session.concurrent else line)
+    session.step(obj, name, t0)
+
+
+# --------------------------------------------------------------------------- the teacher
+
+
+def teacher_density_path(root: Path) -> Path:
+    """The teacher's density in a teacher folder (`<out>/teacher/<object>`)."""
+    return experiment.density_path(root, "teacher")
+
+
+def teacher_density_file(obj: str, config, seed: int, n: int) -> tuple[bytes, bytes, int]:
+    """The object's teacher grasps (teacher.antipodal_grasps, n asked, drawn with `seed`)
+    and their density (density_from_grasps, experiment.yaml's bandwidths), built here: the
+    bytes of grasps.csv and of the density's .npz, and how many grasps were found (fewer than
+    n when the teacher ran out of rounds); what a task on another node sends back."""
+    platform, dens = config.platform, config.experiment.density
+    model = load_object(obj)
+    g = antipodal_grasps(model, platform.gripper, n, np.random.default_rng(seed),
+                         pregrasp_distance=platform.motion.pregrasp_distance)  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="graspexp-teacher-") as tmp:
+        grasps = write_grasps(Path(tmp) / "grasps.csv", g.positions, g.quaternions)
+        # from the file as written: `graspexp density from-grasps grasps.csv` gives the same
+        h = density_from_grasps(read_grasps(grasps), model.symmetries,
+                                position_bandwidth=dens.position_bandwidth,
+                                orientation_bandwidth=dens.orientation_bandwidth)  # fmt: skip
+        return grasps.read_bytes(), h.save(Path(tmp) / "teacher.npz").read_bytes(), len(g.widths)
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+
+
+def _teacher_density(obj: str, root: Path, session: _Session, call: Callable | None = None) -> None:
+    """The object's teacher grasps (root/grasps.csv) and density (teacher_density_path) unless
+    the density is there, built in this process or (`call`) elsewhere; the manifest's
+    `teacher` records each object's seed and grasps."""
+    t0 = time.perf_counter()
+    path = teacher_density_path(root)
+    skipped = path.is_file()
+    if not skipped:
+        session.say(f"{obj}: the teacher's antipodal grasps and their density")
+        kw = session.run_kwargs
+        *_, run_config = experiment._setup(obj, kw["config"], kw["overrides"], session.seed,
+                                           kw["workers"])  # fmt: skip
+        seed, n = teacher_seed(session.seed, obj), session.teacher_grasps
+        if call is None:
+            csv, npz, found = teacher_density_file(obj, run_config, seed, n)
+        else:
+            csv, npz, found = call(teacher_density_file, obj, run_config, seed, n,
+                                   name=f"graspexp {obj} teacher")  # fmt: skip
+        _write_bytes(root / "grasps.csv", csv)
+        _write_bytes(path, npz)  # last: its presence says the step is done
+        with session.lock:
+            session.manifest.setdefault("teacher", {})[obj] = {
+                "seed": seed, "grasps_asked": n, "grasps": found,
+                "density": str(path.relative_to(session.out)),
+            }  # fmt: skip
+    session.step(obj, "teacher_density", t0, skipped)
+
+
+def _teacher_row(obj: str, root: Path, row: str, session: _Session) -> None:
+    """One teacher row (TEACHER_ROWS) in `root`, with the vision row's quota and seed."""
+    initial = teacher_density_path(root) if row == "initial" else None
+    _run_row(obj, root, row, session.profile.quotas[obj], session, initial=initial,
+             name=f"teacher_{row}", who=f"{obj} teacher")  # fmt: skip

@@ -2,6 +2,8 @@
 
 A reproduce folder holds `<object>/<row>/trials.mcap` and `summary.json` per run (rows:
 records.MODES) and the protocol's manifest, reproduce.json (written by graspexp.reproduce).
+`reproduce --initial teacher` adds `teacher/<object>/<row>/`: `collect(out)` does not see them
+(they are one level deeper); `collect(out / "teacher")` reads them (report_teacher.py).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from graspexp.log import scan
 from graspexp.records import MODES, TrialRecord
 from graspexp.report import Counts
 
-MANIFEST = "reproduce.json"
+MANIFEST = experiment.REPRODUCE_MANIFEST
 """The protocol's record in a reproduce folder (written by graspexp.reproduce)."""
 
 
