@@ -6,6 +6,7 @@ experiment: experiment.yaml    # relative to this file
 objects: [pan, knife, basket]
 seed: 0
 workers: 2
+teacher_grasps: 300            # reproduce --initial teacher: the teacher's antipodal grasps per object
 
 profiles:
   full:                        # Figure 15
