@@ -567,13 +567,14 @@ def _teacher_density(obj: str, root: Path, session: _Session, call: Callable | N
         else:
             csv, npz, found = call(teacher_density_file, obj, run_config, seed, n,
                                    name=f"graspexp {obj} teacher")  # fmt: skip
-        _write_bytes(root / "grasps.csv", csv)
-        _write_bytes(path, npz)  # last: its presence says the step is done
-        with session.lock:
+        with session.lock:  # recorded before the density, which says the step is done
             session.manifest.setdefault("teacher", {})[obj] = {
                 "seed": seed, "grasps_asked": n, "grasps": found,
                 "density": str(path.relative_to(session.out)),
             }  # fmt: skip
+            _write_json(session.manifest_path, session.manifest)
+        _write_bytes(root / "grasps.csv", csv)
+        _write_bytes(path, npz)
     session.step(obj, "teacher_density", t0, skipped)
 
 
