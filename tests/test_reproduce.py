@@ -71,7 +71,8 @@ def _initial(path: Path, seed=0) -> None:
     GraspDensity(pos, quat).save(path)
 
 
-def _quick_config(tmp_path: Path, objs=("pan",)) -> Path:
+def _quick_config(tmp_path: Path, objs=("pan",), extra: str = "") -> Path:
+    """A quick protocol of a few successes per row (`extra`: top-level YAML lines to add)."""
     quotas = "\n".join(
         f"      {o}: {{initial_successes: 4, empirical_successes: 3, best_achievable_trials: 4}}"
         for o in objs
@@ -79,7 +80,7 @@ def _quick_config(tmp_path: Path, objs=("pan",)) -> Path:
     cfg = tmp_path / "reproduce.yaml"
     cfg.write_text(
         f"experiment: {REPO / 'configs' / 'experiment.yaml'}\nobjects: [{', '.join(objs)}]\n"
-        f"seed: 5\nworkers: 1\nprofiles:\n  full:\n    quotas:\n{quotas}\n"
+        f"seed: 5\nworkers: 1\n{extra}profiles:\n  full:\n    quotas:\n{quotas}\n"
         f"  quick:\n    quotas:\n{quotas}\n    overrides: [learn.max_trials=200]\n"
     )
     return cfg

@@ -17,24 +17,14 @@ from graspexp.records import MODES
 from graspexp.report import Counts
 from graspexp.report_teacher import Learning, faster_sentence
 from graspexp.workers import LocalBackend
-from tests.test_reproduce import REPO, _initial, make_fake
+from tests.test_reproduce import _initial, _quick_config, make_fake
 
 TEACHER = "## Vision- and teacher-initialised learning"
 
 
 def _config(tmp_path: Path, objs=("pan",)) -> Path:
     """test_reproduce's quick protocol, with a teacher of 5 grasps (about a second)."""
-    quotas = "\n".join(
-        f"      {o}: {{initial_successes: 4, empirical_successes: 3, best_achievable_trials: 4}}"
-        for o in objs
-    )
-    cfg = tmp_path / "reproduce.yaml"
-    cfg.write_text(
-        f"experiment: {REPO / 'configs' / 'experiment.yaml'}\nobjects: [{', '.join(objs)}]\n"
-        f"seed: 5\nworkers: 1\nteacher_grasps: 5\nprofiles:\n  full:\n    quotas:\n{quotas}\n"
-        f"  quick:\n    quotas:\n{quotas}\n    overrides: [learn.max_trials=200]\n"
-    )
-    return cfg
+    return _quick_config(tmp_path, objs, extra="teacher_grasps: 5\n")
 
 
 def teacher_better(spec, worker):
