@@ -51,12 +51,11 @@ from graspexp import experiment, run_graph
 from graspexp.config import CONFIG_DIR, REPRODUCE_CONFIG, Profile, RowQuotas, load_reproduce
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.findings import num
-from graspexp.grasp_file import density_from_grasps, read_grasps, write_grasps
-from graspexp.objects import load_object, object_identity
+from graspexp.objects import object_identity
 from graspexp.records import MODES
 from graspexp.report_md import write_report
 from graspexp.run_data import MANIFEST, read_manifest
-from graspexp.teacher import antipodal_grasps
+from graspexp.teacher import teacher_density_file
 
 FORMAT = "graspexp.reproduce/1"
 INITIALS = ("teacher",)
@@ -554,24 +553,6 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
 def teacher_density_path(root: Path) -> Path:
     """The teacher's density in a teacher folder (`<out>/teacher/<object>`)."""
     return experiment.density_path(root, "teacher")
-
-
-def teacher_density_file(obj: str, config, seed: int, n: int) -> tuple[bytes, bytes, int]:
-    """The object's teacher grasps (teacher.antipodal_grasps, n asked, drawn with `seed`)
-    and their density (density_from_grasps, experiment.yaml's bandwidths), built here: the
-    bytes of grasps.csv and of the density's .npz, and how many grasps were found (fewer than
-    n when the teacher ran out of rounds); what a task on another node sends back."""
-    platform, dens = config.platform, config.experiment.density
-    model = load_object(obj)
-    g = antipodal_grasps(model, platform.gripper, n, np.random.default_rng(seed),
-                         pregrasp_distance=platform.motion.pregrasp_distance)  # fmt: skip
-    with tempfile.TemporaryDirectory(prefix="graspexp-teacher-") as tmp:
-        grasps = write_grasps(Path(tmp) / "grasps.csv", g.positions, g.quaternions)
-        # from the file as written: `graspexp density from-grasps grasps.csv` gives the same
-        h = density_from_grasps(read_grasps(grasps), model.symmetries,
-                                position_bandwidth=dens.position_bandwidth,
-                                orientation_bandwidth=dens.orientation_bandwidth)  # fmt: skip
-        return grasps.read_bytes(), h.save(Path(tmp) / "teacher.npz").read_bytes(), len(g.widths)
 
 
 def _write_bytes(path: Path, data: bytes) -> None:

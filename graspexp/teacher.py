@@ -31,6 +31,8 @@ the pan and the basket, whose many thin-walled pairs collide in every approach.
 from __future__ import annotations
 
 import math
+import tempfile
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -39,9 +41,10 @@ import trimesh
 from graspexp import se3
 from graspexp.config import GripperSection
 from graspexp.errors import GraspexpError
-from graspexp.objects import ObjectModel
+from graspexp.grasp_file import density_from_grasps, read_grasps, write_grasps
+from graspexp.objects import ObjectModel, load_object
 
-__all__ = ["TeacherGrasps", "antipodal_grasps", "finger_boxes", "ray_exits"]
+__all__ = ["TeacherGrasps", "antipodal_grasps", "finger_boxes", "ray_exits", "teacher_density_file"]
 
 # Boxes of the gripper in the TCP frame (assets/robot/robot.xml), (x, y, z) lower and upper
 # corners in metres. A finger part's y is measured from its pad's face (the +y finger; the other
@@ -255,3 +258,22 @@ def antipodal_grasps(
         )
     parts = [np.concatenate(a)[:n] for a in zip(*found, strict=True)]
     return TeacherGrasps(*parts)
+
+
+def teacher_density_file(obj: str, config, seed: int, n: int) -> tuple[bytes, bytes, int]:
+    """The teacher grasps of `obj` (a name or a YAML path; `antipodal_grasps`, n asked, drawn
+    with `seed`; `config` a RunConfig)
+    and their density (density_from_grasps, experiment.yaml's bandwidths), built here: the
+    bytes of grasps.csv and of the density's .npz, and how many grasps were found (fewer than
+    n when the teacher ran out of rounds); what a task on another node sends back."""
+    platform, dens = config.platform, config.experiment.density
+    model = load_object(obj)
+    g = antipodal_grasps(model, platform.gripper, n, np.random.default_rng(seed),
+                         pregrasp_distance=platform.motion.pregrasp_distance)  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="graspexp-teacher-") as tmp:
+        grasps = write_grasps(Path(tmp) / "grasps.csv", g.positions, g.quaternions)
+        # from the file as written: `graspexp density from-grasps grasps.csv` gives the same
+        h = density_from_grasps(read_grasps(grasps), model.symmetries,
+                                position_bandwidth=dens.position_bandwidth,
+                                orientation_bandwidth=dens.orientation_bandwidth)  # fmt: skip
+        return grasps.read_bytes(), h.save(Path(tmp) / "teacher.npz").read_bytes(), len(g.widths)
