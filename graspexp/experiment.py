@@ -17,14 +17,12 @@ by dropping the object anew.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Protocol
 
@@ -34,7 +32,8 @@ from graspexp import report
 from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
 from graspexp.errors import ConfigError, GraspexpError
-from graspexp.log import RunLog, TrialLog, read_header, scan
+from graspexp.given_initial import given_initial
+from graspexp.log import RunLog, TrialLog, scan
 from graspexp.objects import load_object, object_config_path, object_identity
 from graspexp.ray_workers import RayBackend
 from graspexp.records import MODES, Timing, TrialRecord
@@ -401,55 +400,6 @@ def ensure_initial_density(
     return h
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _given_initial(
-    spec: RunSpec, initial: Path | None, initial_path: Path, resume: bool
-) -> RunSpec:
-    """The learning run's spec with the density it explores from: `initial` (a density file
-    given with --initial, checked loadable) copied to `initial_path`, or the vision one.
-
-    A resumed run must go on from the density it started from: one started from the vision
-    density is refused an --initial, one started from a given density (its header's
-    `initial_density`: file and sha256) is refused a different one, and without --initial it
-    continues from its copy in `initial_path`, refused if that changed since.
-    """
-    stored = None  # no log to resume; False: one of a run from the vision density
-    if resume and spec.log_path.is_file():
-        stored = (read_header(spec.log_path) or {}).get("initial_density", False)
-    if initial is None:
-        if not stored:
-            return spec
-        if not initial_path.is_file() or _sha256(initial_path) != stored["sha256"]:
-            raise GraspexpError(
-                f"{spec.log_path}: cannot resume: the run started from --initial "
-                f"{stored['file']}, and {initial_path} is no longer that density; resume with "
-                f"--initial {stored['file']}"
-            )
-        return replace(spec, initial_source=stored)
-    initial = Path(initial)
-    GraspDensity.load(initial)  # DensityError naming the file when it is not a density
-    source = {"file": str(initial), "sha256": _sha256(initial)}
-    if stored is False:
-        raise GraspexpError(
-            f"{spec.log_path}: cannot resume with --initial {initial}: the run started from "
-            "the vision initial density; resume it without --initial"
-        )
-    if stored and stored["sha256"] != source["sha256"]:
-        raise GraspexpError(
-            f"{spec.log_path}: cannot resume with --initial {initial}: the run started from "
-            f"{stored['file']} (sha256 {stored['sha256'][:12]}...), a different density"
-        )
-    if not initial_path.is_file() or _sha256(initial_path) != source["sha256"]:
-        initial_path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = initial_path.with_suffix(".npz.tmp")
-        shutil.copyfile(initial, tmp)
-        tmp.replace(initial_path)
-    return replace(spec, initial_source=source)
-
-
 def successful_grasps(records: list[TrialRecord]) -> list[Pose]:
     """The grasps (in the object frame) of the successes, worker by worker in each worker's
     order, not in the log's: the order in which workers finish depends on the machine's load,
@@ -482,8 +432,8 @@ def learn(
     initial: a density file (GraspDensity.save's .npz: a teacher's, `graspexp density
     from-grasps`) to explore from instead of the vision density; it is copied to the object's
     densities/initial.npz, so it is the h of eq. 15 too, the run header records its file and
-    sha256 (`_given_initial`: what --resume then allows), and the empirical density takes the
-    config's bandwidths (experiment.yaml `density`) rather than the given file's.
+    sha256 (graspexp/given_initial.py: what --resume then allows), and the empirical density
+    takes the config's bandwidths (experiment.yaml `density`) rather than the given file's.
     """
 
     cfg, seed, workers, run_config = _setup(obj, config, overrides, seed, workers)
@@ -496,7 +446,7 @@ def learn(
         config=run_config, **_runner(runner),
     )  # fmt: skip
     _refuse_existing(spec, resume)  # before building anything
-    spec = _given_initial(spec, initial, initial_path, resume)
+    spec = given_initial(spec, initial, initial_path, resume)
     initial = ensure_initial_density(spec.object_source, initial_path, run_config,
                                      progress=progress)  # fmt: skip
     with open_backend(backend, address) as chosen:

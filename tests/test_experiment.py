@@ -16,7 +16,7 @@ import pytest
 from graspexp import experiment, ray_workers
 from graspexp.errors import ConfigError, GraspexpError, WorkerError
 from graspexp.experiment import RunSpec
-from graspexp.log import read_trials
+from graspexp.log import read_header, read_trials
 from graspexp.records import TrialRecord
 from graspexp.se3 import Pose
 from graspexp.workers import trial_seed
@@ -222,7 +222,7 @@ def test_learn_from_a_given_density_explores_it_and_weighs_by_it(tmp_path):
     records = read_trials(summary["log_path"])
     grasps = np.array([r.grasp_in_object.position for r in records])
     assert np.all(np.abs(grasps[:, 0] - 0.3) < 0.15)  # drawn from the teacher's, far from 0
-    header = experiment.read_header(summary["log_path"])
+    header = read_header(summary["log_path"])
     assert header["initial_density"]["file"] == str(tmp_path / "teacher.npz")
     assert summary["initial_density"] == header["initial_density"]
     # eq. 15 with h the given density, the config's (paper's) bandwidths, not the file's
@@ -256,7 +256,7 @@ def test_resume_keeps_the_initial_density_the_run_started_from(tmp_path):
     vision = tmp_path / "vision"
     _teacher_density(experiment.density_path(vision, "initial"), shift=0.0)
     _learn(vision)
-    assert "initial_density" not in experiment.read_header(vision / "initial" / "trials.mcap")
+    assert "initial_density" not in read_header(vision / "initial" / "trials.mcap")
     with pytest.raises(GraspexpError, match="started from the vision initial density"):
         _learn(vision, initial=tmp_path / "a.npz", resume=True)
 
