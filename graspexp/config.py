@@ -208,8 +208,8 @@ class FTSection(Frozen):
 
     `closing_rule`: whether the closing is F/T-monitored too (paper §5.1 (v)), against the
     closing thresholds. Off by default: measured against the truth, the rule cannot tell a
-    collision from the squeeze (docs/calibration.md, "The closing rule"); the closing's peak
-    residual is recorded either way."""
+    collision from the squeeze (docs/calibration.md, the F/T table's `ft.closing_rule` row);
+    the closing's peak residual is recorded either way."""
 
     force_threshold_n: Positive = 26.74
     torque_threshold_nm: Positive = 0.605

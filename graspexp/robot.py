@@ -15,9 +15,8 @@ graspexp/kinematics.py).
 Collision detection uses the F/T sensor only (paper §5.1): the residual of its reading against
 the wrench its load should make (graspexp/ft_model.py), low-passed by the controller, above the
 thresholds of configs/platform.yaml during the approach (and the closing, with
-`ft.closing_rule` on) is a collision. MuJoCo contacts
-are never used for this; the supervisor lists them separately (`supervisor.robot_contacts`) for
-its own checks and the logs.
+`ft.closing_rule` on) is a collision. MuJoCo contacts are never used for this; the supervisor
+lists them separately (`supervisor.robot_contacts`) for its own checks and the logs.
 
 The sensor (`ft.sensor`, modelled when `platform.imperfect("ft_sensor")`; exact otherwise):
 white Gaussian noise of the datasheet's size on each axis of every reading, and an offset per
