@@ -273,6 +273,26 @@ def diff_cmd(
         raise typer.Exit(1)
 
 
+@app.command("compare")
+def compare_cmd(
+    first: str = typer.Argument(
+        ..., metavar="A", help="A run's folder (or summary.json); several, comma-separated, pool."
+    ),
+    second: str = typer.Argument(..., metavar="B", help="Another run's folder(s), likewise."),
+) -> None:
+    """Whether run B's outcomes lie within run A's 95% intervals (r_rp, r_r, each outcome's and
+    each reason's share of the trials), e.g. a fixed workload before and after a change, with
+    the two-proportion test's p-value; exit status 1 when one does not."""
+    from graspexp.rate_compare import compare_runs, pooled, read_summary
+
+    a, b = (pooled([read_summary(p) for p in arg.split(",") if p]) for arg in (first, second))
+    lines, outside = compare_runs(a, b)
+    for line in lines:
+        typer.echo(line)
+    if outside:
+        raise typer.Exit(1)
+
+
 @app.command("audit")
 def audit_cmd(
     logs: list[Path] = typer.Argument(..., metavar="LOG.mcap...", help="Runs' trials.mcap."),
