@@ -114,12 +114,17 @@ Joints6 = tuple[float, float, float, float, float, float]
 
 
 class PhysicsSection(Frozen):
-    """MuJoCo options: timestep (s), integrator, friction cone, impratio."""
+    """MuJoCo options: timestep (s), integrator, friction cone, impratio, and the sleeping of
+    a body at rest (MuJoCo's islands: a tree whose every velocity stays under
+    `sleep_tolerance` m/s (rotations scaled by the geometry's size) for 10 steps drops out of
+    the pipeline until something awake touches it; docs/calibration.md)."""
 
     timestep: Annotated[float, Field(gt=0.0, le=0.01)] = 0.002
     integrator: Literal["euler", "implicit", "implicitfast", "rk4"] = "implicitfast"
     cone: Literal["pyramidal", "elliptic"] = "elliptic"
     impratio: Annotated[float, Field(ge=1.0)] = 10.0
+    sleep: bool = True
+    sleep_tolerance: Annotated[float, Field(gt=0.0, le=0.01)] = 0.001
 
 
 class FoamSection(Frozen):

@@ -201,6 +201,9 @@ class Planner:
         robot_root = m.body_rootid[m.jnt_bodyid[self._joints[0]]]
         robot_bodies = _subtree_bodies(m, int(robot_root))
         self.model = m = self_collision_model(model, robot_bodies, self_collision_exempt)
+        # Nothing sleeps in a checker that never steps; cleared so that no check could skip
+        # the pairs of a body the scene's physics would have put to sleep.
+        m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         self.data = mujoco.MjData(m)
         self._qadr = np.array([m.jnt_qposadr[j] for j in self._joints])
         # Views into the private MjData, made once: `collision` writes through them (a slice

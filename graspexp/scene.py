@@ -109,7 +109,11 @@ def _quiet():
         mujoco.set_mju_user_warning(previous)
 
 
-def _configure_world(spec: mujoco.MjSpec, platform: PlatformConfig, floor_offset: float) -> None:
+def _configure_world(
+    spec: mujoco.MjSpec, platform: PlatformConfig, floor_offset: float, *, sleep: bool = True
+) -> None:
+    """The world's options, floor and cameras; MuJoCo's sleeping when the platform has it and
+    `sleep` allows it."""
     phys = platform.physics
     spec.option.timestep = phys.timestep
     spec.option.integrator = {
@@ -124,6 +128,9 @@ def _configure_world(spec: mujoco.MjSpec, platform: PlatformConfig, floor_offset
         else mujoco.mjtCone.mjCONE_PYRAMIDAL
     )
     spec.option.impratio = phys.impratio
+    if phys.sleep and sleep:
+        spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+        spec.option.sleep_tolerance = phys.sleep_tolerance
     floor = spec.geom("floor")
     if floor is None:
         raise SceneError(f"{WORLD_XML}: no geom named 'floor'")
@@ -272,7 +279,10 @@ def build_spec(
     """
     platform = platform or load_platform()
     spec = mujoco.MjSpec.from_file(str(WORLD_XML))
-    _configure_world(spec, platform, floor_offset)
+    # With sleeping on, MuJoCo computes a static body's pose once: the static object's pose,
+    # which set_object_pose writes into the model, would then never move. Nothing in such a
+    # world could sleep anyway (the object is static, the robot is actuated).
+    _configure_world(spec, platform, floor_offset, sleep=not static_object)
     robot = mujoco.MjSpec.from_file(str(ROBOT_XML))
     _configure_robot(robot, platform)
     frame = spec.worldbody.add_frame()

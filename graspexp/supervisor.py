@@ -225,9 +225,12 @@ class Supervisor:
         return robot_contacts(self.scene, include_pads_on_object=include_pads_on_object)
 
     def settle(self, max_time: float | None = None) -> SettleResult:
-        """Step the physics (the robot holding its targets) until the object is at rest (speed
-        below `drop_area.settle_speed` m/s, angular speed x 0.1 m likewise, for
-        `settle_window` s) or `max_time` s (default `drop_area.settle_time`) have passed."""
+        """Step the physics (the robot holding its targets) until the object is at rest or
+        `max_time` s (default `drop_area.settle_time`) have passed. At rest: asleep, when the
+        physics lets bodies sleep (every velocity under `physics.sleep_tolerance` for 10
+        steps: after that the object moves by micrometres, docs/calibration.md), or else its
+        speed below `drop_area.settle_speed` m/s, angular speed x 0.1 m likewise, for
+        `settle_window` s."""
         da = self.platform.drop_area
         max_time = da.settle_time if max_time is None else max_time
         m, d = self.scene.model, self.scene.data
@@ -242,8 +245,13 @@ class Supervisor:
         calm = 0
         n = int(np.ceil(max_time / (steps * dt)))
         qvel = d.qvel
+        sleeping = bool(m.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
+        tree = int(m.body_treeid[self.scene.ids.object_body])
+        asleep = d.tree_asleep
         for _ in range(n):
             mujoco.mj_step(m, d, steps)
+            if sleeping and asleep[tree] >= 0:
+                return SettleResult(True, float(d.time) - t0, self.scene.object_pose())
             v = qvel[dof : dof + 6]
             speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
             spin2 = 0.01 * (v[3] * v[3] + v[4] * v[4] + v[5] * v[5])

@@ -60,14 +60,15 @@ def test_scene_contacts_with_the_floor_are_the_foam_pairs(pan, platform):
     m, d = scene.model, scene.data
     assert m.body("object").invweight0[0] == pytest.approx(1.0 / pan.mass)
     pairs = {m.pair_geom2[i]: m.pair_solref[i] for i in range(m.npair) if m.pair_geom1[i] == 0}
-    mujoco.mj_step(m, d, 500)
     floor = m.geom("floor").id
     seen = 0
-    for c in d.contact[: d.ncon]:
-        if floor in (c.geom1, c.geom2):
-            other = c.geom2 if c.geom1 == floor else c.geom1
-            np.testing.assert_allclose(c.solref, pairs[other])
-            seen += 1
+    for _ in range(50):  # 1 s, read every 20 ms (the object at rest falls asleep, contactless)
+        mujoco.mj_step(m, d, 10)
+        for c in d.contact[: d.ncon]:
+            if floor in (c.geom1, c.geom2):
+                other = c.geom2 if c.geom1 == floor else c.geom1
+                np.testing.assert_allclose(c.solref, pairs[other])
+                seen += 1
     assert seen > 0
 
 

@@ -8,9 +8,10 @@ import pytest
 
 from graspexp import supervisor as supervisor_module
 from graspexp.errors import PlanningError
+from graspexp.kinematics import TOP_DOWN
 from graspexp.robot import Robot
 from graspexp.scene import build_scene
-from graspexp.se3 import Pose, axis_angle_to_quat, quat_rotate
+from graspexp.se3 import Pose, axis_angle_to_quat, quat_angle, quat_normalize, quat_rotate
 from graspexp.supervisor import (
     MAX_IDLE_STREAK,
     MAX_NO_IK_STREAK,
@@ -55,6 +56,73 @@ def test_a_dropped_object_settles_within_seconds(supervisor):
     # At rest: another second changes nothing.
     robot.hold(1.0)
     assert np.linalg.norm(supervisor.scene.object_pose().position - pose.position) < 2e-3
+
+
+def _awake_platform(platform):
+    """The platform with MuJoCo's sleeping switched off (the reference physics)."""
+    physics = platform.physics.model_copy(update={"sleep": False})
+    return platform.model_copy(update={"physics": physics})
+
+
+def _object_asleep(scene) -> bool:
+    tree = scene.model.body_treeid[scene.ids.object_body]
+    return bool(scene.data.tree_asleep[tree] >= 0)
+
+
+def test_an_object_put_to_sleep_would_not_have_moved_awake(pan, platform):
+    """The same drops with sleeping on and off: the settle ends when the object falls asleep,
+    and 2 s later the object that stayed awake lies where the sleeping one froze, within
+    20 um and 0.01 deg (docs/calibration.md: physics.sleep_tolerance). Before it sleeps the
+    two simulations are the same one."""
+    scenes = {True: build_scene(pan, platform), False: build_scene(pan, _awake_platform(platform))}
+    rng = np.random.default_rng(3)
+    da = platform.drop_area
+    for _ in range(3):
+        release = Pose(
+            np.array([rng.uniform(*da.x), rng.uniform(*da.y), rng.uniform(*da.release_height)]),
+            quat_normalize(rng.normal(size=4)),
+        )
+        settled = {}
+        for sleep, scene in scenes.items():
+            scene.reset(object_pose=release)
+            supervisor = Supervisor(scene, Robot(scene, rng=np.random.default_rng(0)))
+            settled[sleep] = supervisor.settle()
+            assert settled[sleep].settled and _object_asleep(scene) == sleep
+            supervisor.robot.hold(2.0)
+        # Sleeping ended the settle sooner, at the same pose (the window of the awake rule
+        # starts before the object is slow enough to sleep).
+        assert settled[True].time < settled[False].time
+        asleep, awake = (scenes[s].object_pose() for s in (True, False))
+        assert _object_asleep(scenes[True])
+        assert np.linalg.norm(asleep.position - awake.position) < 2e-5
+        assert np.degrees(quat_angle(asleep.quaternion, awake.quaternion)) < 0.01
+
+
+def test_a_sleeping_object_wakes_when_the_gripper_touches_it(supervisor):
+    """The pan asleep on the foam; the open gripper, awake, comes down onto its rim: the
+    contact wakes the pan, which the push tips over, as an awake pan would be."""
+    scene, robot = supervisor.scene, supervisor.robot
+    assert supervisor.settle().settled and _object_asleep(scene)
+    before = supervisor.object_pose()
+    rim = before.apply(np.array([pan_radius(scene), 0.0, 0.0]))
+    above = Pose(rim + np.array([0.0, 0.0, 0.08]), TOP_DOWN)
+    q = robot.kin.solve(above, np.asarray(scene.platform.arm.home), np.random.default_rng(0))
+    assert q is not None
+    robot.move_joints(q.q)
+    robot.hold(0.2)
+    still = supervisor.object_pose()
+    assert _object_asleep(scene) and np.array_equal(still.position, before.position)
+    robot.move_line(Pose(rim + np.array([0.0, 0.0, -0.01]), TOP_DOWN), 0.1, monitor=False,
+                    name="press")  # fmt: skip
+    assert not _object_asleep(scene)
+    pressed = supervisor.object_pose()
+    assert np.degrees(quat_angle(before.quaternion, pressed.quaternion)) > 5.0
+
+
+def pan_radius(scene) -> float:
+    """Half the pan's extent along its x axis (m), from its mesh."""
+    lo, hi = scene.obj.mesh.bounds
+    return 0.5 * float(hi[0] - lo[0]) * 0.9
 
 
 def test_the_supervisor_never_releases_the_object_onto_the_parked_arm(supervisor, monkeypatch):
