@@ -24,12 +24,14 @@ $(STAMP): pyproject.toml $(LOCK)
 	touch $(STAMP)
 
 # The main job on the default configuration (configs/experiment.yaml): the pan's initial
-# density from the cameras, learning, evaluation, best-achievable grasps, the Figure 15 rows.
+# density from the cameras, learning, evaluation, best-achievable grasps, the Figure 15 rows,
+# and graspexp's discriminative row (paper §4.5).
 # --resume makes it idempotent: a finished run adds nothing, a killed one continues.
 run: $(STAMP)
 	$(BIN)/graspexp learn pan --resume
 	$(BIN)/graspexp evaluate pan --resume
 	$(BIN)/graspexp evaluate pan --best-achievable --resume
+	$(BIN)/graspexp evaluate pan --discriminative --resume
 	$(BIN)/graspexp table runs/pan
 
 test: $(STAMP)

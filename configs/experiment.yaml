@@ -15,6 +15,9 @@ evaluate:                    # graspexp evaluate: sample the empirical density
 best_achievable:             # graspexp evaluate --best-achievable (paper §5.2)
   trials: 20
   candidates: 50
+discriminative:              # graspexp evaluate --discriminative (paper §4.5; discriminative.py)
+  candidates: 10             # the best of 10 empirical samples by p(s | x)
+  failures: [e_r]            # the failures p(s | x) learns from: e_r (executed grasps) or [e_r, e_p]
 
 density:
   position_bandwidth_mm: 10.0     # paper §3.1: about 10 mm

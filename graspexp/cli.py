@@ -116,6 +116,12 @@ def evaluate_cmd(
     best_achievable: bool = typer.Option(
         False, "--best-achievable", help="Best-achievable grasps (paper §5.2) instead of samples."
     ),
+    discriminative: bool = typer.Option(
+        False,
+        "--discriminative",
+        help="The best of discriminative.candidates samples by p(s | x), learned from the "
+        "initial row's successes and failures (paper §4.5).",
+    ),
     successes: int = typer.Option(None, help="Successes to collect (default: evaluate.successes)."),
     trials: int = typer.Option(
         None, help="Best-achievable trials (default: best_achievable.trials)."
@@ -130,13 +136,14 @@ def evaluate_cmd(
     backend: str = BackendOpt,
     address: str = AddressOpt,
 ) -> None:
-    """Grasp with samples of the empirical density (or its best-achievable grasps)."""
+    """Grasp with samples of the empirical density (or its best-achievable grasps, or the
+    samples a discriminative model prefers)."""
     from graspexp import experiment
 
     summary = experiment.evaluate(
-        obj, best_achievable=best_achievable, config=config, out=out, seed=seed,
-        workers=workers, resume=resume, successes=successes, trials=trials, overrides=set_,
-        progress=progress, backend=backend, address=address,
+        obj, best_achievable=best_achievable, discriminative=discriminative, config=config,
+        out=out, seed=seed, workers=workers, resume=resume, successes=successes, trials=trials,
+        overrides=set_, progress=progress, backend=backend, address=address,
     )  # fmt: skip
     _print_summary(summary)
 

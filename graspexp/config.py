@@ -16,6 +16,7 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
+    field_validator,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
@@ -386,6 +387,23 @@ class BestAchievableSection(Frozen):
     candidates: Annotated[int, Field(ge=1, le=10000)] = 50
 
 
+class DiscriminativeSection(Frozen):
+    """The discriminative row (`graspexp evaluate --discriminative`, graspexp/discriminative.py):
+    each trial draws `candidates` grasps from the empirical density and executes the one of
+    highest p(s | x), the success model learned from the initial row's successes and the
+    failures of the classes `failures` (e_r, or e_r and e_p; paper §4.5)."""
+
+    candidates: Annotated[int, Field(ge=1, le=10000)] = 10
+    failures: tuple[Literal["e_r", "e_p"], ...] = ("e_r",)
+
+    @field_validator("failures")
+    @classmethod
+    def _some_failures(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if not v or len(set(v)) != len(v):
+            raise ValueError("name e_r, e_p or both, once each")
+        return v
+
+
 class DensitySection(Frozen):
     """Kernel bandwidths (paper §3.1) and the importance-weight constant C of eq. 15."""
 
@@ -448,6 +466,7 @@ class ExperimentConfig(Frozen):
     learn: QuotaSection = QuotaSection()
     evaluate: QuotaSection = QuotaSection()
     best_achievable: BestAchievableSection = BestAchievableSection()
+    discriminative: DiscriminativeSection = DiscriminativeSection()
     density: DensitySection = DensitySection()
     planner: PlannerSection = PlannerSection()
     perception: PerceptionSection = PerceptionSection()
@@ -505,12 +524,15 @@ class RowQuotas(Frozen):
     best_achievable_trials: PositiveInt
 
     def of(self, row: str) -> tuple[str, int]:
-        """('successes' or 'trials', quota) of a row."""
+        """('successes' or 'trials', quota) of a row; the discriminative row's is the
+        empirical row's (issue 15: the same quota and protocol, so that they compare)."""
         if row == "initial":
             return "successes", self.initial_successes
-        if row == "empirical":
+        if row in ("empirical", "discriminative"):
             return "successes", self.empirical_successes
-        return "trials", self.best_achievable_trials
+        if row == "best_achievable":
+            return "trials", self.best_achievable_trials
+        raise ConfigError(f"row {row!r}: no quota")
 
 
 class Profile(Frozen):

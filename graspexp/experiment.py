@@ -31,6 +31,7 @@ import numpy as np
 from graspexp import report
 from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
+from graspexp.discriminative import SuccessModel, failures_key
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.given_initial import given_initial
 from graspexp.log import RunLog, TrialLog, scan
@@ -100,6 +101,8 @@ class RunSpec:
     pickled to the worker processes); the default is the simulated robot of graspexp/trial.py.
     initial_source: for a learning run from a density given with `--initial` (not the vision
     one), {"file": the path given, "sha256": its content's}; the header records it.
+    success_model_path: the discriminative row's p(s | x) (discriminative.SuccessModel's file),
+    which it needs and no other row has.
     """
 
     object: str
@@ -115,6 +118,7 @@ class RunSpec:
     runner: Callable[[RunSpec, int], TrialRunner] = make_runner
     initial_source: dict | None = None
     object_config: str | None = None
+    success_model_path: Path | None = None
 
     @property
     def object_source(self) -> str:
@@ -138,6 +142,8 @@ class RunSpec:
             )
         if quota < self.workers:
             raise ConfigError(f"quota {quota} is smaller than the {self.workers} workers")
+        if (self.mode == "discriminative") != (self.success_model_path is not None):
+            raise ConfigError("a success model goes with the discriminative row, and only there")
 
     @property
     def log_path(self) -> Path:
@@ -157,6 +163,8 @@ class RunSpec:
         error = run_calibration_error(self.config.platform, self.seed)
         given = {} if self.initial_source is None else {"initial_density": self.initial_source}
         where = {} if self.object_config is None else {"object_config": self.object_config}
+        if self.success_model_path is not None:
+            where["success_model"] = str(self.success_model_path)
         return {
             "object": self.object,
             **where,
@@ -475,10 +483,38 @@ def learn(
     return _finish(summary, spec, density=empirical_path)
 
 
+def success_model_path(obj_dir: Path, failures) -> Path:
+    """Where the object's success model learned with these failure classes lives."""
+    return obj_dir / DENSITY_DIR / f"success_model_{failures_key(failures)}.npz"
+
+
+def ensure_success_model(obj: str, obj_dir: Path, config: RunConfig,
+                         failures=None) -> Path:  # fmt: skip
+    """The object's p(s | x) (graspexp/discriminative.py) from its initial row's log, with the
+    config's failure classes unless `failures` names others, the paper's bandwidths and the
+    object's symmetries; built and saved unless its file is there. Its path."""
+    cfg = config.experiment
+    failures = tuple(cfg.discriminative.failures if failures is None else failures)
+    path = success_model_path(obj_dir, failures)
+    if path.is_file():
+        return path
+    log = obj_dir / "initial" / LOG_NAME
+    if not log.is_file():
+        raise GraspexpError(f"{log}: no initial row to learn p(s | x) from; run "
+                            f"`graspexp learn {obj}` first")  # fmt: skip
+    model = SuccessModel.from_records(
+        scan(log).trials, failures=failures, symmetries=load_object(obj).symmetries,
+        position_bandwidth=cfg.density.position_bandwidth,
+        orientation_bandwidth=cfg.density.orientation_bandwidth,
+    )  # fmt: skip
+    return model.save(path)
+
+
 def evaluate(
     obj: str,
     *,
     best_achievable: bool = False,
+    discriminative: bool = False,
     config: Path | None = None,
     out: Path | None = None,
     seed: int | None = None,
@@ -493,14 +529,28 @@ def evaluate(
     address: str | None = None,
 ) -> dict:
     """Grasp with the empirical density: random samples until `successes` successes, or
-    (best_achievable) `trials` counted trials of the best reachable grasp (paper §5.2).
-    backend, address: as learn's."""
+    (best_achievable) `trials` counted trials of the best reachable grasp (paper §5.2), or
+    (discriminative) until `successes` successes, each trial the best of
+    `discriminative.candidates` samples by the success model p(s | x) learned from the
+    initial row (ensure_success_model; paper §4.5). backend, address: as learn's."""
     cfg, seed, workers, run_config = _setup(obj, config, overrides, seed, workers)
     root = object_dir(obj, out)
     path = density_path(root, "empirical")
+    if best_achievable and discriminative:
+        raise ConfigError("--best-achievable and --discriminative are two rows: run one at a time")
     if not path.is_file():
         raise GraspexpError(f"{path}: no empirical density; run `graspexp learn {obj}` first")
-    if best_achievable:
+    if discriminative:
+        if trials is not None:
+            raise ConfigError("--trials goes with --best-achievable; use --successes")
+        spec = RunSpec(
+            **_identity(obj), mode="discriminative", run_dir=root / "discriminative",
+            density_path=path, seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
+            successes=successes if successes is not None else cfg.evaluate.successes,
+            config=run_config, **_runner(runner),
+            success_model_path=ensure_success_model(obj, root, run_config),
+        )  # fmt: skip
+    elif best_achievable:
         if successes is not None:
             raise ConfigError("--best-achievable runs a number of --trials, not --successes")
         spec = RunSpec(

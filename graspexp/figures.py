@@ -21,8 +21,18 @@ from graspexp.density import GraspDensity
 from graspexp.records import MODES
 
 #: Figure 16's colours: red, green, blue for initial, empirical and best-achievable.
-ROW_COLOURS = {"initial": "#c62828", "empirical": "#2e7d32", "best_achievable": "#1565c0"}
-ROW_LABELS = {"initial": "initial", "empirical": "empirical", "best_achievable": "best achievable"}
+ROW_COLOURS = {
+    "initial": "#c62828",
+    "empirical": "#2e7d32",
+    "best_achievable": "#1565c0",
+    "discriminative": "#f9a825",
+}
+ROW_LABELS = {
+    "initial": "initial",
+    "empirical": "empirical",
+    "best_achievable": "best achievable",
+    "discriminative": "discriminative",
+}
 PNG_METADATA = {"Software": None}
 MASK_GREEN = (0.0, 0.62, 0.0)
 
@@ -40,7 +50,8 @@ def save_png(fig, path: str | Path, dpi: int = 110) -> Path:
 
 def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
     """Figure 16: r_rp (a) and r_r (b) per object, bars red/green/blue for the initial,
-    empirical and best-achievable rows; the paper's bar (hatched, pale) beside graspexp's
+    empirical and best-achievable rows (and yellow for graspexp's discriminative row, which
+    the paper has not); the paper's bar (hatched, pale) beside graspexp's
     (solid) for each row. A zero rate is marked "0"; a row that was not run, or has no counted
     trial, gets no bar but a "–"."""
     from matplotlib.figure import Figure
@@ -53,7 +64,7 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
     by_key = {(r.object, r.row): r for r in rows}
     fig = Figure(figsize=(9.0, 3.8))
     axes = fig.subplots(1, 2, sharey=True)
-    width = 0.13
+    width = 0.10
     for ax, rate, title in zip(
         axes,
         ("r_rp", "r_r"),
@@ -63,7 +74,7 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
         for i, obj in enumerate(objects):
             for j, row in enumerate(MODES):
                 tr = by_key.get((obj, row))
-                x = i + (j - 1) * 2.2 * width
+                x = i + (j - (len(MODES) - 1) / 2) * 2.2 * width
                 pc = tr.paper if tr is not None else report.paper_counts(obj, row)
                 paper = getattr(pc, rate) if pc is not None else None
                 ours = getattr(tr.counts, rate) if tr is not None else None
@@ -89,7 +100,7 @@ def figure16(rows: Sequence[report.TableRow], path: str | Path) -> Path:
         Patch(facecolor="white", edgecolor="grey", hatch="///", label="paper (hatched)"),
         Patch(facecolor="grey", edgecolor="black", label="graspexp (solid)"),
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncol=6, fontsize=8, frameon=False)
     fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.2, wspace=0.06)
     return save_png(fig, path)
 

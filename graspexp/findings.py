@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspexp import report
-from graspexp.records import MODES, TrialRecord
+from graspexp.records import PAPER_ROWS, TrialRecord
 from graspexp.report import Counts
 from graspexp.se3 import quat_angle, quat_mul, quat_to_matrix
 
@@ -251,10 +251,10 @@ def _means_text(v: Sequence[float | None]) -> str:
 
 
 def _claim_e(counts: CountsByObject, paper: CountsByObject) -> Claim:
-    whole = {o: counts[o] for o in _complete(counts, MODES)}
-    ours = [_mean_rr(whole, r) for r in MODES]
-    theirs = [_mean_rr({o: paper[o] for o in whole if o in paper} or paper, r) for r in MODES]
-    fails = _missing(counts, MODES)
+    whole = {o: counts[o] for o in _complete(counts, PAPER_ROWS)}
+    ours = [_mean_rr(whole, r) for r in PAPER_ROWS]
+    theirs = [_mean_rr({o: paper[o] for o in whole if o in paper} or paper, r) for r in PAPER_ROWS]
+    fails = _missing(counts, PAPER_ROWS)
     if any(v is None for v in ours):
         verdict = UNMEASURED
     else:
@@ -262,7 +262,7 @@ def _claim_e(counts: CountsByObject, paper: CountsByObject) -> Claim:
         close = all(abs(a - b) <= RATE_TOLERANCE for a, b in zip(ours, theirs, strict=True))
         if not trend:
             fails.append("the means do not rise initial < empirical < best-achievable")
-        for r, a, b in zip(MODES, ours, theirs, strict=True):
+        for r, a, b in zip(PAPER_ROWS, ours, theirs, strict=True):
             if abs(a - b) > RATE_TOLERANCE:
                 fails.append(
                     f"{r}: mean r_r {num(a)} is {abs(a - b):.3f} from the paper's {num(b)}"
@@ -298,10 +298,12 @@ def claims(counts: CountsByObject) -> list[Claim]:
     All objects pass: reproduced; some (or part of a comparison): partly; none: not.
     """
     paper = {
-        o: {r: report.paper_counts(o, r) for r in MODES} for o in counts if o in report.PAPER_COUNTS
+        o: {r: report.paper_counts(o, r) for r in PAPER_ROWS}
+        for o in counts
+        if o in report.PAPER_COUNTS
     }
     if not paper:
-        paper = {o: {r: report.paper_counts(o, r) for r in MODES} for o in report.PAPER_COUNTS}
+        paper = {o: {r: report.paper_counts(o, r) for r in PAPER_ROWS} for o in report.PAPER_COUNTS}
     return [rule(counts, paper) for rule in (_claim_a, _claim_b, _claim_c, _claim_d, _claim_e)]
 
 

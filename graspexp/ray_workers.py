@@ -67,18 +67,33 @@ class _Facts(NamedTuple):
     counted: bool
 
 
-class ChainActor:
-    """One chain in a Ray actor (ray.remote wraps it when the backend runs). `density`: the
-    bytes of the run's density file, which lies on the driver's disk, not on the actor's node;
-    the actor reads its own copy."""
+SHIPPED = ("density_path", "success_model_path")
+"""The RunSpec's files that its chains read (the density; the discriminative row's success
+model): they lie on the driver's disk, not on an actor's node, so each actor gets their bytes."""
 
-    def __init__(self, spec: ChainSpec, w: int, st: ChainState, density: bytes | None) -> None:
+
+def shipped_files(spec: ChainSpec) -> list[tuple[str, Path]]:
+    """(RunSpec field, path) of the files of SHIPPED that the run has."""
+    return [(name, getattr(spec, name)) for name in SHIPPED if getattr(spec, name) is not None]
+
+
+class ChainActor:
+    """One chain in a Ray actor (ray.remote wraps it when the backend runs). `names`: the
+    RunSpec fields (of SHIPPED) whose files' bytes are `contents`, in order; the actor writes
+    its own copies and reads those."""
+
+    def __init__(self, spec: ChainSpec, w: int, st: ChainState, names: tuple[str, ...] = (),
+                 *contents: bytes) -> None:  # fmt: skip
         self.copies = None
-        if density is not None:
+        if names:
             self.copies = tempfile.TemporaryDirectory(prefix="graspexp-actor-")
-            path = Path(self.copies.name) / spec.density_path.name
-            path.write_bytes(density)
-            spec = replace(spec, density_path=path)
+            moved = {}
+            for name, data in zip(names, contents, strict=True):
+                path = Path(self.copies.name) / name / getattr(spec, name).name
+                path.parent.mkdir()
+                path.write_bytes(data)
+                moved[name] = path
+            spec = replace(spec, **moved)
         self.chain = Chain(spec, w, st)
 
     def run(self) -> Iterator[tuple[_Facts, bytes]]:
@@ -120,18 +135,19 @@ def _task_error(ray, exc, w: int | None = None) -> Exception:
 
 
 def stream_run(
-    spec: ChainSpec, chains: list[ChainState], density: list, max_restarts: int
+    spec: ChainSpec, chains: list[ChainState], files: list, max_restarts: int
 ) -> Iterator[bytes]:
     """A run task (a Ray streaming generator): one ChainActor per unfinished chain, and each
     trial's pickle as it arrives from any of them, until every chain has met its share.
-    `density`: [ObjectRef of the density file's bytes] or [] (boxed, so that each actor, not
-    this task, fetches it)."""
+    `files`: [(RunSpec field, ObjectRef of its file's bytes)] (boxed, so that each actor, not
+    this task, fetches them)."""
     ray = import_ray()
     remote = ray.remote(num_cpus=1, max_restarts=0, runtime_env=RUNTIME_ENV)(ChainActor)
     actors, streams, deaths = {}, {}, Counter()
 
     def start(w: int) -> None:
-        actors[w] = remote.remote(spec, w, replace(chains[w]), density[0] if density else None)
+        names = tuple(name for name, _ in files)
+        actors[w] = remote.remote(spec, w, replace(chains[w]), names, *(ref for _, ref in files))
         streams[w] = actors[w].run.remote()
 
     for w, st in enumerate(chains):
@@ -230,10 +246,10 @@ class RayBackend:
         task = ray.remote(num_cpus=0, max_retries=0, runtime_env=RUNTIME_ENV)(stream_run)
         task = task.options(name=f"graspexp run {spec.object} {spec.mode} seed {spec.seed}",
                             scheduling_strategy=here)  # fmt: skip
-        density = [] if spec.density_path is None else [ray.put(spec.density_path.read_bytes())]
+        files = [(name, ray.put(path.read_bytes())) for name, path in shipped_files(spec)]
         deaths = 0
         while True:
-            stream = task.remote(spec, chains, density, MAX_RESTARTS)
+            stream = task.remote(spec, chains, files, MAX_RESTARTS)
             try:
                 for ref in stream:
                     tlog, record = pickle.loads(ray.get(ref))

@@ -18,12 +18,16 @@ from graspexp.se3 import Pose
 
 #: The paper's outcome classes: success, robot error (E_r), planner error (E_p), not counted.
 Outcome = Literal["s", "e_r", "e_p", "ignored"]
-#: The rows of Figure 15: trials drawn from the initial density, from the empirical density,
-#: and the best reachable grasp of the empirical density.
-Mode = Literal["initial", "empirical", "best_achievable"]
+#: The rows of a run: Figure 15's (trials drawn from the initial density, from the empirical
+#: density, and the best reachable grasp of the empirical density), then graspexp's own, the
+#: paper's future work of §4.5: the empirical density's samples chosen by a discriminative
+#: model learned from the initial row's successes and failures (graspexp/discriminative.py).
+Mode = Literal["initial", "empirical", "best_achievable", "discriminative"]
 
 OUTCOMES: tuple[Outcome, ...] = get_args(Outcome)
 MODES: tuple[Mode, ...] = get_args(Mode)
+#: The rows of the paper's Figure 15 (its table and claims); MODES adds graspexp's.
+PAPER_ROWS: tuple[Mode, ...] = ("initial", "empirical", "best_achievable")
 #: The classes counted in the rates (r_rp = s / (s + e_r + e_p), eq. 17).
 COUNTED: tuple[Outcome, ...] = ("s", "e_r", "e_p")
 #: The record's pose fields, each a Pose or None.

@@ -1,8 +1,8 @@
 """Counts, rates and the paper's Figure 15 table, computed from trial records.
 
 Trial records are records.TrialRecord (outcome s, e_r, e_p or ignored; reason; mode initial,
-empirical or best_achievable). Rates follow the paper: r_rp = s / (s + e_r + e_p) (eq. 17) and
-r_r = s / (s + e_r) (eq. 18).
+empirical, best_achievable or discriminative, the one row the paper has no counts for). Rates
+follow the paper: r_rp = s / (s + e_r + e_p) (eq. 17) and r_r = s / (s + e_r) (eq. 18).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ ROW_TITLES = {
     "initial": "initial densities",
     "empirical": "empirical densities",
     "best_achievable": "best achievable grasp",
+    "discriminative": "discriminative model",
 }
 
 #: Figure 15 of Detry et al.: (s, e_r, e_p) per object and row. Rates derive from them.

@@ -35,6 +35,7 @@ from graspexp.findings import (
 from graspexp.fsm import load_default
 from graspexp.records import MODES, TrialRecord
 from graspexp.report import TableRow
+from graspexp.report_discriminative import discriminative_section
 from graspexp.report_format import (
     ci_text,
     model_of,
@@ -120,6 +121,7 @@ def _report_text(out, runs, rows, counts, manifest, pictures, models) -> str:
         pose_section(runs, models),
         resting_section(runs, models),
         _findings_section(runs, models),
+        discriminative_section(runs, models),
         teacher_section(out, runs, teacher, manifest),
         _figures_section(pictures),
         _cost_section(runs, manifest, teacher),

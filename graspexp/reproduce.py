@@ -6,21 +6,26 @@
 2. learning: grasps drawn from h until the quota of successes (experiment.learn, mode initial);
 3. the empirical density from those successes, importance weights 1 / (h(x) + C) (eq. 15; learn);
 4. evaluation: grasps sampled from the empirical density (experiment.evaluate, mode empirical);
-5. best-achievable grasps on the empirical density (experiment.evaluate, best_achievable).
+5. best-achievable grasps on the empirical density (experiment.evaluate, best_achievable);
+6. beyond the paper (its §4.5): the discriminative row, the empirical density's samples chosen
+   by p(s | x) learned from the initial row's successes and failures, with the empirical
+   row's quota (experiment.evaluate, discriminative; graspexp/discriminative.py).
 
-Runs go to `<out>/<object>/{initial,empirical,best_achievable}/` (log and summary each) and
-densities to `<out>/<object>/densities/`. `<out>/reproduce.json` records the protocol (profile,
-quotas, seeds, command) and each session's measured wall times. It then writes the report
+Runs go to `<out>/<object>/{initial,empirical,best_achievable,discriminative}/` (log and
+summary each) and densities and the success model to `<out>/<object>/densities/`.
+`<out>/reproduce.json` records the protocol (profile, quotas, seeds, command) and each
+session's measured wall times. It then writes the report
 (report_md.write_report), which compares the runs with the paper's claims.
 
 Which runs wait for which: an object's learning run (2, 3) needs its initial density (1); its
-empirical and best-achievable evaluations (4, 5) need the empirical density that learning
-writes, and nothing of each other; different objects and different seeds share nothing. The
-local backend runs the steps one after another, as listed. A backend that takes several runs
-at once (Ray: `parallel_runs`) gets every step as soon as what it needs has finished
-(run_graph.py), the initial densities as tasks of their own (`call`), and `reproduce_all` does
-so across the reproductions of a sweep or an ablation; each run's log and summary are the
-same files either way, written here from the trials that come back.
+empirical, best-achievable and discriminative evaluations (4-6) need the empirical density and
+the initial row's log that learning writes, and nothing of each other; different objects and
+different seeds share nothing. The local backend runs the steps one after another, as listed.
+A backend that takes several runs at once (Ray: `parallel_runs`) gets every step as soon as
+what it needs has finished (run_graph.py), the initial densities as tasks of their own
+(`call`), and `reproduce_all` does so across the reproductions of a sweep or an ablation; each
+run's log and summary are the same files either way, written here from the trials that come
+back.
 
 `initial="teacher"` (`reproduce --initial teacher`) adds, per object, a teacher-initialised
 learning beside the vision one, so that the report can compare their learning speed: the
@@ -64,15 +69,20 @@ TEACHER_ROWS = ("initial", "empirical")
 """The rows run from the teacher's density (of those asked for)."""
 
 
+STREAMS = {"initial": 0, "empirical": 1, "best_achievable": 2, "teacher": 3, "discriminative": 4}
+"""Each row's and the teacher's stream number in the seeds' keys: fixed, so that a row added
+later changes no other row's seed."""
+
+
 def row_seed(seed: int, obj: str, row: str) -> int:
     """The run seed of one object's row: an independent stream per (seed, object, row)."""
-    key = [int(seed) & 0xFFFFFFFF, zlib.crc32(obj.encode()), MODES.index(row)]
+    key = [int(seed) & 0xFFFFFFFF, zlib.crc32(obj.encode()), STREAMS[row]]
     return int(np.random.SeedSequence(key).generate_state(1, np.uint32)[0])
 
 
 def teacher_seed(seed: int, obj: str) -> int:
     """The seed of the object's teacher grasps: a stream apart from its rows' (row_seed)."""
-    key = [int(seed) & 0xFFFFFFFF, zlib.crc32(obj.encode()), len(MODES)]
+    key = [int(seed) & 0xFFFFFFFF, zlib.crc32(obj.encode()), STREAMS["teacher"]]
     return int(np.random.SeedSequence(key).generate_state(1, np.uint32)[0])
 
 
@@ -534,10 +544,11 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
             session.say(f"{who}: no success, so no empirical density: its other rows are not run")
             session.step(obj, name, t0)
             return
-    elif row == "empirical":
+    elif row in ("empirical", "discriminative"):
         summary = experiment.evaluate(
-            session.source(obj), out=root, seed=s, successes=quota, **common
-        )
+            session.source(obj), discriminative=row == "discriminative", out=root, seed=s,
+            successes=quota, **common,
+        )  # fmt: skip
     else:
         summary = experiment.evaluate(
             session.source(obj), best_achievable=True, out=root, seed=s, trials=quota, **common

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from graspexp.density import GraspDensity
+from graspexp.discriminative import SuccessModel
 from graspexp.fsm import StateMachine
 from graspexp.log import TrialLog
 from graspexp.objects import load_object
@@ -141,6 +142,9 @@ class GraspTrials:
         self._link_bodies = np.array(sorted({int(b) for b in geom_bodies}))
         self._link_names = [self.scene.model.body(int(b)).name for b in self._link_bodies]
         self.density = GraspDensity.load(spec.density_path)
+        # The discriminative row's p(s | x); None in the other rows.
+        self.success_model = (None if spec.success_model_path is None
+                              else SuccessModel.load(spec.success_model_path))  # fmt: skip
         self.start = self.fsm.initial
         self.relocate = True
         self.estimate: Pose | None = None
@@ -245,6 +249,8 @@ class GraspTrials:
         trial's wall time is the cost of the trial.)"""
         self.perception.estimator  # noqa: B018
         self.density.cutoff_radius  # noqa: B018
+        if self.success_model is not None:
+            self.success_model.probability(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
 
     def shutdown(self) -> None:
         """Free the renderer and the scene."""
@@ -384,14 +390,19 @@ class GraspTrials:
         for the pre-grasp, the straight approach and the lift; otherwise the plan state says
         `no_ik`). In best-achievable mode: the first of `candidates` samples, in decreasing
         density order, within the arm's region of reach in that kinematic sense (paper §5.2,
-        Figure 5); the plan state then judges floor and object, as in the other rows."""
+        Figure 5); the plan state then judges floor and object, as in the other rows. In
+        discriminative mode: the first of the `candidates` samples of highest p(s | x) (the
+        success model's), reachable or not, as a sample is in the other rows."""
         est = self.estimate
-        if self.mode != "best_achievable":
-            p, q, v = self._grasp_candidates(1, ctx.rng)
-            order = [0]
-        else:
+        if self.mode == "best_achievable":
             p, q, v = self._grasp_candidates(self.cfg.best_achievable.candidates, ctx.rng)
             order = np.argsort(-v, kind="stable")
+        elif self.mode == "discriminative":
+            p, q, v = self._grasp_candidates(self.cfg.discriminative.candidates, ctx.rng)
+            order = [int(np.argmax(self.success_model.probability(p, q)))]
+        else:
+            p, q, v = self._grasp_candidates(1, ctx.rng)
+            order = [0]
         t = time.perf_counter()
         try:
             for rank, i in enumerate(order):

@@ -80,7 +80,7 @@ def test_pngs_are_deterministic(tmp_path):
     rows = [
         report.TableRow(o, r, report.Counts(3, 4, 5), report.paper_counts(o, r))
         for o in ("pan", "knife")
-        for r in report.MODES
+        for r in report.MODES  # the discriminative row: graspexp's bars only
     ]
     rows.append(report.TableRow("mug", "initial", report.Counts(), None))  # no bars, no paper
     a = figures.figure16(rows, tmp_path / "a.png").read_bytes()

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from graspexp import findings
-from graspexp.records import TrialRecord
-from graspexp.report import MODES, PAPER_COUNTS, Counts
+from graspexp.records import PAPER_ROWS, TrialRecord
+from graspexp.report import PAPER_COUNTS, Counts
 from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
 
 
 def paper():
-    return {o: {r: Counts(*PAPER_COUNTS[o][r]) for r in MODES} for o in PAPER_COUNTS}
+    return {o: {r: Counts(*PAPER_COUNTS[o][r]) for r in PAPER_ROWS} for o in PAPER_COUNTS}
 
 
 def verdicts(counts):
@@ -33,7 +33,7 @@ def test_the_papers_own_counts_reproduce_every_claim():
 
 
 def test_hand_made_counts_give_the_expected_verdicts():
-    flat = {o: {r: Counts(20, 40, 40) for r in MODES} for o in ("pan", "knife")}
+    flat = {o: {r: Counts(20, 40, 40) for r in PAPER_ROWS} for o in ("pan", "knife")}
     v = verdicts(flat)
     assert v["a"] == v["b"] == v["c"] == findings.NOT_REPRODUCED  # nothing changes
     assert v["d"] == findings.NOT_REPRODUCED and v["e"] == findings.NOT_REPRODUCED

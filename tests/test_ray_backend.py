@@ -153,6 +153,36 @@ def test_a_sweep_runs_every_seed_on_the_cluster(cluster, tmp_path):
     assert (logs["ray"] / "sweep.json").read_text() == (logs["local"] / "sweep.json").read_text()
 
 
+def test_an_actor_runs_from_its_own_copies_of_the_runs_files(tmp_path):
+    """The density and the discriminative row's success model lie on the driver's disk: an
+    actor gets their bytes and reads its copies (the driver's files gone, the chain runs)."""
+    from graspexp.discriminative import SuccessModel
+    from graspexp.records import TrialRecord
+    from graspexp.se3 import Pose
+    from graspexp.workers import ChainState
+    from tests.test_reproduce import _initial, make_fake
+
+    density, model = tmp_path / "initial.npz", tmp_path / "model.npz"
+    _initial(density)
+    grasp = Pose(np.array([0.0, 0.1, 0.02]), np.array([0.0, 1.0, 0.0, 0.0]))
+    SuccessModel.from_records([TrialRecord("s", "r", grasp_in_object=grasp)]).save(model)
+    s = spec(tmp_path / "run", mode="discriminative", density_path=density,
+             success_model_path=model, workers=1, successes=1, runner=make_fake)  # fmt: skip
+    shipped = ray_workers.shipped_files(s)
+    assert shipped == [("density_path", density), ("success_model_path", model)]
+    actor = ray_workers.ChainActor(s, 0, ChainState(), tuple(n for n, _ in shipped),
+                                   *(p.read_bytes() for _, p in shipped))  # fmt: skip
+    got = actor.chain.spec
+    for name, path in shipped:
+        copy = getattr(got, name)
+        assert copy != path and copy.read_bytes() == path.read_bytes()
+        path.unlink()
+    facts, _ = next(actor.run())
+    assert facts.outcome in ("s", "e_r", "e_p", "ignored")
+    actor.close()
+    assert not got.density_path.exists() and not got.success_model_path.exists()
+
+
 # --------------------------------------------------------------------------- runs as tasks
 
 OBJECTS = ("pan", "basket")
@@ -171,7 +201,7 @@ def _reproduce(out, cfg, runner, backend, **kw):
 
 def _same_runs(a: Path, b: Path) -> None:
     for obj in OBJECTS:
-        for row in ("initial", "empirical", "best_achievable"):
+        for row in ("initial", "empirical", "best_achievable", "discriminative"):
             assert_same_trials(a / obj / row / "trials.mcap", b / obj / row / "trials.mcap")
         one, other = (GraspDensity.load(experiment.density_path(d / obj, "empirical"))
                       for d in (a, b))  # fmt: skip
@@ -198,7 +228,7 @@ def test_a_ray_reproduction_gives_every_run_the_local_trials(cluster, tmp_path):
                 k: b[k] for k in ("s", "e_r", "e_p", "ignored", "trials")}  # fmt: skip
             assert b["backend"] == "ray"
     assert any(line.startswith("basket best_achievable done: s=") for line in lines)
-    assert lines[-2].endswith("[8 of 8 steps ended, 0 running, 0 waiting]")
+    assert lines[-2].endswith("[10 of 10 steps ended, 0 running, 0 waiting]")
 
 
 def test_independent_runs_are_in_flight_at_once(cluster, tmp_path):
@@ -222,14 +252,14 @@ def test_independent_runs_are_in_flight_at_once(cluster, tmp_path):
 
 def test_a_failing_run_is_one_line_the_others_finish_and_resume_completes(cluster, tmp_path):
     """The basket's empirical run fails (its robot cannot be built): one line says so, every
-    other run finishes (the basket's best-achievable one too: it does not need the empirical
-    run), no report is written, and --resume runs what is left: the local backend's logs."""
+    other run finishes (the basket's best-achievable and discriminative ones too: they do not
+    need the empirical run), no report is written, and --resume runs what is left: the local backend's logs."""
     from graspexp.reproduce import reproduce
     from tests.test_reproduce import _quick_config, make_fake
 
     cfg = _quick_config(tmp_path, OBJECTS)
     out, lines = tmp_path / "ray", []
-    with pytest.raises(GraspexpError, match=r"^1 of 8 steps failed \(basket empirical\).*--resume"
+    with pytest.raises(GraspexpError, match=r"^1 of 10 steps failed \(basket empirical\).*--resume"
                        ) as info:  # fmt: skip
         _reproduce(out, cfg, fake_runner.FailIn("basket", "empirical"),
                    ray_workers.RayBackend(), log=lines.append)  # fmt: skip
@@ -240,7 +270,8 @@ def test_a_failing_run_is_one_line_the_others_finish_and_resume_completes(cluste
     assert not (out / "report.md").exists()
     assert not (out / "basket" / "empirical" / "summary.json").exists()
     for obj, row in (("pan", "initial"), ("pan", "empirical"), ("pan", "best_achievable"),
-                     ("basket", "initial"), ("basket", "best_achievable")):  # fmt: skip
+                     ("pan", "discriminative"), ("basket", "initial"),
+                     ("basket", "best_achievable"), ("basket", "discriminative")):  # fmt: skip
         assert json.loads((out / obj / row / "summary.json").read_text())["quota_met"]
     finished = {p: p.read_bytes() for p in out.glob("pan/*/trials.mcap")}
     report = reproduce(out, config=cfg, quick=True, progress=False, runner=make_fake,

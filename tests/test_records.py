@@ -10,6 +10,7 @@ from graspexp.records import (
     COUNTED,
     MODES,
     OUTCOMES,
+    PAPER_ROWS,
     PlanSummary,
     RecordError,
     Timing,
@@ -55,7 +56,8 @@ def test_events_are_stored_only_when_they_happened():
 
 def test_classes_are_defined_once():
     assert OUTCOMES == ("s", "e_r", "e_p", "ignored")
-    assert MODES == ("initial", "empirical", "best_achievable")
+    assert MODES == ("initial", "empirical", "best_achievable", "discriminative")
+    assert PAPER_ROWS == MODES[:3]  # Figure 15's rows; graspexp's own after them
     assert COUNTED == ("s", "e_r", "e_p")
     assert [TrialRecord(o, "r").counted for o in OUTCOMES] == [True, True, True, False]
 

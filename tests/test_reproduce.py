@@ -14,6 +14,7 @@ import pytest
 
 from graspexp import experiment, findings, report_md, reproduce
 from graspexp.density import GraspDensity
+from graspexp.discriminative import SuccessModel
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.log import read_trials
 from graspexp.records import MODES, OUTCOMES, Timing, TrialRecord
@@ -26,6 +27,7 @@ FAKE_P = {
     "initial": (0.2, 0.25, 0.45, 0.1),
     "empirical": (0.45, 0.3, 0.15, 0.1),
     "best_achievable": (0.6, 0.25, 0.05, 0.1),
+    "discriminative": (0.5, 0.3, 0.1, 0.1),
 }
 NEVER = (0.0, 0.3, 0.5, 0.2)  # the stand-in knife: no success ever
 REASONS = {"s": "success", "e_r": "void", "e_p": "planner_collision_object", "ignored": "no_ik"}
@@ -39,6 +41,8 @@ class FakeGraspRunner:
         self.mode = spec.mode
         self.object = spec.object
         self.density = GraspDensity.load(spec.density_path)
+        if spec.success_model_path is not None:  # read as the robot reads it (the Ray copies)
+            SuccessModel.load(spec.success_model_path)
 
     def run(self, tlog, seed):
         rng = np.random.default_rng(seed)
@@ -104,6 +108,12 @@ def test_row_seeds_are_distinct_and_stable():
     assert len(set(seeds.values())) == len(seeds)
     assert reproduce.row_seed(0, "pan", "initial") == seeds["pan", "initial"]
     assert reproduce.row_seed(1, "pan", "initial") != seeds["pan", "initial"]
+    # a row added (the discriminative) changed no earlier row's seed, nor the teacher's
+    paper_rows = ("initial", "empirical", "best_achievable")
+    assert [reproduce.row_seed(0, "pan", r) for r in paper_rows] == [3208412830, 2636260046,
+                                                                      1974757248]  # fmt: skip
+    assert reproduce.teacher_seed(0, "pan") == 396331213
+    assert reproduce.teacher_seed(0, "pan") not in seeds.values()
 
 
 def test_unknown_objects_are_one_line_errors(tmp_path):
@@ -132,9 +142,13 @@ def test_outputs_exist_and_table_json_agrees_with_the_logs(fake_out):
         c = Counts.of(recs)
         assert (r["s"], r["e_r"], r["e_p"]) == (c.s, c.e_r, c.e_p)
         assert r["r_rp"] == pytest.approx(c.r_rp)
-        assert r["paper"]["s"] == PAPER_COUNTS["pan"][r["row"]][0]
+        if r["row"] == "discriminative":  # graspexp's row: the paper has none
+            assert r["paper"] is None
+        else:
+            assert r["paper"]["s"] == PAPER_COUNTS["pan"][r["row"]][0]
     assert rows[0]["s"] == 4 and rows[1]["s"] == 3
     assert rows[2]["s"] + rows[2]["e_r"] + rows[2]["e_p"] == 4
+    assert rows[3]["s"] == 3  # the discriminative row: the empirical row's quota
     assert (out / "pan" / "densities" / "empirical.npz").is_file()
 
 
@@ -156,6 +170,9 @@ def test_report_states_verdicts_and_evidence_from_the_logs(fake_out):
     # the time split comes from the summaries: 4 ms physics per trial
     assert "| physics | " in text and "| 4.0 |" in text
     assert "Trials by the object's resting pose" in text
+    # the discriminative row against the empirical one, and both failure choices scored
+    assert "## A discriminative model (paper §4.5, beyond the paper)" in text
+    assert "| pan | E_r | " in text and "| pan | E_r and E_p | " in text
 
 
 def test_report_regenerates_byte_for_byte(fake_out):

@@ -58,8 +58,11 @@ def test_the_spread_is_the_seeds_rates_mean_and_t_interval(swept):
         assert hi == pytest.approx(min(1.0, rr.mean() + half))
         s = sum(c.s for c in counts)
         assert got["pooled"] == pytest.approx(s / sum(c.s + c.e_r for c in counts))
-        paper = PAPER_COUNTS["pan"][e["row"]]
-        assert got["paper"] == pytest.approx(paper[0] / (paper[0] + paper[1]))
+        paper = PAPER_COUNTS["pan"].get(e["row"])  # none for graspexp's discriminative row
+        if paper is None:
+            assert e["row"] == "discriminative" and got["paper"] is None
+        else:
+            assert got["paper"] == pytest.approx(paper[0] / (paper[0] + paper[1]))
     text = (out / "sweep.md").read_text()
     assert "over 3 seeds" in text and "| pan | initial densities |" in text
 

@@ -14,9 +14,11 @@ import pytest
 
 from graspexp.config import load_experiment
 from graspexp.density import GraspDensity
+from graspexp.discriminative import SuccessModel
 from graspexp.experiment import RunSpec
 from graspexp.kinematics import TOP_DOWN
 from graspexp.log import TrialLog
+from graspexp.records import TrialRecord
 from graspexp.se3 import Pose, axis_angle_to_quat, quat_mul
 from graspexp.supervisor import SUPERVISOR_TURN_RAD
 from graspexp.trial import GraspTrials
@@ -40,14 +42,15 @@ def with_platform(config, **sections):
 
 
 def staged(tmp_path: Path, config, grasp_position, quaternion=ACROSS_HANDLE, mode="initial",
-           weights=None):  # fmt: skip
+           weights=None, success_model=None):  # fmt: skip
     path = tmp_path / "density.npz"
     GraspDensity(
         np.atleast_2d(grasp_position), np.atleast_2d(quaternion), weights,
         position_bandwidth=0.0005, orientation_bandwidth=math.radians(0.5),
     ).save(path)  # fmt: skip
     spec = RunSpec(object="pan", mode=mode, run_dir=tmp_path / "run", density_path=path, seed=0,
-                   workers=1, max_trials=10, trials=1, config=config)  # fmt: skip
+                   workers=1, max_trials=10, trials=1, config=config,
+                   success_model_path=success_model)  # fmt: skip
     runner = GraspTrials(spec)
     runner.scene.set_object_pose(Pose(np.array([0.45, 0.05, 0.01]), np.array([1.0, 0, 0, 0])))
     runner.supervisor.settle()
@@ -147,6 +150,28 @@ def test_best_achievable_skips_unreachable_modes(tmp_path, config):
     assert rec.candidate_rank > 0  # the likelier grasps from below were passed over
     top_down = rec.grasp_in_world
     assert top_down.apply(np.array([0.0, 0.0, 1.0]))[2] < top_down.position[2]  # +z points down
+
+
+def test_the_discriminative_row_executes_the_sample_p_s_x_prefers(tmp_path, config):
+    # Two particles as likely as each other: the handle grasp and one into the floor. p(s | x)
+    # learned from trials that succeeded at one and failed at the other executes the first,
+    # whichever it is (10 candidates hold both particles but for 1 seed in 512; the seed is
+    # fixed).
+    handle, floor = np.array([0.0, 0.15, 0.019]), np.array([0.0, 0.15, -0.04])
+    for liked, other, outcome in ((handle, floor, ("s", "success")),
+                                  (floor, handle, ("e_p", "planner_collision_floor"))):  # fmt: skip
+        tried = [(liked, "s")] * 3 + [(other, "e_r")] * 3
+        trials = [TrialRecord(outcome=o, reason="r", worker_trial=k,
+                              grasp_in_object=Pose(x, ACROSS_HANDLE))
+                  for k, (x, o) in enumerate(tried)]  # fmt: skip
+        path = SuccessModel.from_records(trials).save(tmp_path / "model.npz")
+        runner = staged(tmp_path, config, np.stack([handle, floor]),
+                        np.stack([ACROSS_HANDLE, ACROSS_HANDLE]), mode="discriminative",
+                        success_model=path)  # fmt: skip
+        rec, _ = run_one(runner)
+        assert (rec.outcome, rec.reason) == outcome
+        assert np.linalg.norm(rec.grasp_in_object.position - liked) < 0.005
+        runner.shutdown()
 
 
 def test_estimate_pose_from_the_cameras_logs_the_stereo_pair(tmp_path, config):
