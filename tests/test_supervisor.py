@@ -58,9 +58,9 @@ def test_a_dropped_object_settles_within_seconds(supervisor):
     assert np.linalg.norm(supervisor.scene.object_pose().position - pose.position) < 2e-3
 
 
-def _awake_platform(platform):
-    """The platform with MuJoCo's sleeping switched off (the reference physics)."""
-    physics = platform.physics.model_copy(update={"sleep": False})
+def _with_sleep(platform, sleep: bool):
+    """The platform with MuJoCo's sleeping on or off (off: the default, the reference)."""
+    physics = platform.physics.model_copy(update={"sleep": sleep})
     return platform.model_copy(update={"physics": physics})
 
 
@@ -74,7 +74,7 @@ def test_an_object_put_to_sleep_would_not_have_moved_awake(pan, platform):
     and 2 s later the object that stayed awake lies where the sleeping one froze, within
     20 um and 0.01 deg (docs/calibration.md: physics.sleep_tolerance). Before it sleeps the
     two simulations are the same one."""
-    scenes = {True: build_scene(pan, platform), False: build_scene(pan, _awake_platform(platform))}
+    scenes = {s: build_scene(pan, _with_sleep(platform, s)) for s in (True, False)}
     rng = np.random.default_rng(3)
     da = platform.drop_area
     for _ in range(3):
@@ -98,10 +98,14 @@ def test_an_object_put_to_sleep_would_not_have_moved_awake(pan, platform):
         assert np.degrees(quat_angle(asleep.quaternion, awake.quaternion)) < 0.01
 
 
-def test_a_sleeping_object_wakes_when_the_gripper_touches_it(supervisor):
+def test_a_sleeping_object_wakes_when_the_gripper_touches_it(pan, platform):
     """The pan asleep on the foam; the open gripper, awake, comes down onto its rim: the
     contact wakes the pan, which the push tips over, as an awake pan would be."""
-    scene, robot = supervisor.scene, supervisor.robot
+    scene = build_scene(pan, _with_sleep(platform, True))
+    scene.reset(arm_q=np.asarray(scene.platform.arm.home), object_pose=PAN_AT)
+    robot = Robot(scene, rng=np.random.default_rng(0))
+    robot.hold(0.3)
+    supervisor = Supervisor(scene, robot)
     assert supervisor.settle().settled and _object_asleep(scene)
     before = supervisor.object_pose()
     rim = before.apply(np.array([pan_radius(scene), 0.0, 0.0]))
