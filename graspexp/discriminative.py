@@ -43,11 +43,20 @@ import numpy as np
 from scipy.stats import rankdata
 
 from graspexp.density import GraspDensity
-from graspexp.errors import DensityError
+from graspexp.errors import DensityError, GraspexpError
+from graspexp.log import scan
+from graspexp.objects import load_object
 from graspexp.records import TrialRecord
 from graspexp.symmetries import symmetric_images
 
-__all__ = ["FAILURE_CLASSES", "SuccessModel", "auc", "failures_key", "validation"]
+__all__ = [
+    "FAILURE_CLASSES",
+    "SuccessModel",
+    "auc",
+    "failures_key",
+    "learn_success_model",
+    "validation",
+]
 
 FORMAT = "graspexp.SuccessModel"
 FORMAT_VERSION = 1
@@ -189,6 +198,22 @@ class SuccessModel:
         except (KeyError, DensityError) as exc:
             raise DensityError(f"{path}: invalid success model ({exc})") from exc
         return cls(s, f, failures)
+
+
+def learn_success_model(obj: str, initial_log: Path, path: Path, config, failures) -> Path:
+    """p(s | x) of the object named (or YAML) `obj` from the initial row's log at
+    `initial_log`, with the `failures` classes, the paper's bandwidths of `config`
+    (config.RunConfig) and the object's symmetries, saved at `path`; its path."""
+    if not initial_log.is_file():
+        raise GraspexpError(f"{initial_log}: no initial row to learn p(s | x) from; run "
+                            f"`graspexp learn {obj}` first")  # fmt: skip
+    density = config.experiment.density
+    model = SuccessModel.from_records(
+        scan(initial_log).trials, failures=failures, symmetries=load_object(obj).symmetries,
+        position_bandwidth=density.position_bandwidth,
+        orientation_bandwidth=density.orientation_bandwidth,
+    )  # fmt: skip
+    return model.save(path)
 
 
 # --------------------------------------------------------------------------- its measurement

@@ -31,7 +31,7 @@ import numpy as np
 from graspexp import report
 from graspexp.config import RunConfig, load_experiment
 from graspexp.density import GraspDensity
-from graspexp.discriminative import SuccessModel, failures_key
+from graspexp.discriminative import failures_key, learn_success_model
 from graspexp.errors import ConfigError, GraspexpError
 from graspexp.given_initial import given_initial
 from graspexp.log import RunLog, TrialLog, scan
@@ -488,26 +488,15 @@ def success_model_path(obj_dir: Path, failures) -> Path:
     return obj_dir / DENSITY_DIR / f"success_model_{failures_key(failures)}.npz"
 
 
-def ensure_success_model(obj: str, obj_dir: Path, config: RunConfig,
-                         failures=None) -> Path:  # fmt: skip
-    """The object's p(s | x) (graspexp/discriminative.py) from its initial row's log, with the
-    config's failure classes unless `failures` names others, the paper's bandwidths and the
-    object's symmetries; built and saved unless its file is there. Its path."""
-    cfg = config.experiment
-    failures = tuple(cfg.discriminative.failures if failures is None else failures)
+def ensure_success_model(obj: str, obj_dir: Path, config: RunConfig, failures=None) -> Path:
+    """The object's p(s | x) file (success_model_path) for the config's failure classes, or
+    the `failures` named: learned from its initial row's log unless it is there
+    (discriminative.learn_success_model)."""
+    failures = tuple(config.experiment.discriminative.failures if failures is None else failures)
     path = success_model_path(obj_dir, failures)
-    if path.is_file():
-        return path
-    log = obj_dir / "initial" / LOG_NAME
-    if not log.is_file():
-        raise GraspexpError(f"{log}: no initial row to learn p(s | x) from; run "
-                            f"`graspexp learn {obj}` first")  # fmt: skip
-    model = SuccessModel.from_records(
-        scan(log).trials, failures=failures, symmetries=load_object(obj).symmetries,
-        position_bandwidth=cfg.density.position_bandwidth,
-        orientation_bandwidth=cfg.density.orientation_bandwidth,
-    )  # fmt: skip
-    return model.save(path)
+    if not path.is_file():
+        learn_success_model(obj, obj_dir / "initial" / LOG_NAME, path, config, failures)
+    return path
 
 
 def evaluate(

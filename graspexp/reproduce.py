@@ -59,7 +59,7 @@ from graspexp.findings import num
 from graspexp.objects import object_identity
 from graspexp.records import MODES
 from graspexp.report_md import write_report
-from graspexp.run_data import MANIFEST, read_manifest
+from graspexp.run_data import MANIFEST, read_manifest, read_summary, run_finished, run_successes
 from graspexp.teacher import teacher_density_file
 
 FORMAT = "graspexp.reproduce/1"
@@ -90,26 +90,6 @@ def _write_json(path: Path, data) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n")
     tmp.replace(path)
-
-
-def _read_summary(run_dir: Path) -> dict | None:
-    path = run_dir / experiment.SUMMARY_NAME
-    try:
-        return json.loads(path.read_text()) if path.is_file() else None
-    except json.JSONDecodeError:
-        return None
-
-
-def _successes(run_dir: Path) -> int | None:
-    """Successes of a finished run (from its summary), None when it has not finished."""
-    summary = _read_summary(run_dir)
-    return None if summary is None else int(summary["s"])
-
-
-def _finished(run_dir: Path, key: str, quota: int) -> bool:
-    """A run is finished when its summary (written when the run ends) has this quota."""
-    summary = _read_summary(run_dir)
-    return summary is not None and (summary.get("quota") or {}).get(key) == quota
 
 
 def _summary_line(summary: Mapping) -> str:
@@ -521,9 +501,9 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
     if row != "initial" and not empirical:
         session.step(obj, name, t0, skipped=True)
         return
-    done = _finished(root / row, key, quota)
+    done = run_finished(root / row, key, quota)
     if row == "initial":
-        done = done and (empirical or _successes(root / row) == 0)
+        done = done and (empirical or run_successes(root / row) == 0)
     if done:
         session.step(obj, name, t0, skipped=True)
         return
@@ -537,9 +517,9 @@ def _run_row(obj: str, root: Path, row: str, quotas: RowQuotas, session: _Sessio
                 session.source(obj), out=root, seed=s, successes=quota, **given, **common
             )
         except GraspexpError:
-            if _successes(root / row) != 0:
+            if run_successes(root / row) != 0:
                 raise
-            line = _summary_line(_read_summary(root / row))
+            line = _summary_line(read_summary(root / row))
             session.say(f"{who} {row} done:{line[1:]}" if session.concurrent else line)
             session.say(f"{who}: no success, so no empirical density: its other rows are not run")
             session.step(obj, name, t0)

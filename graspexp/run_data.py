@@ -70,6 +70,27 @@ def collect(out: str | Path) -> dict[str, dict[str, RunData]]:
     return {o: found[o] for o in order}
 
 
+def read_summary(run_dir: Path) -> dict | None:
+    """A run folder's summary.json, None when it has none (or a damaged one)."""
+    path = run_dir / experiment.SUMMARY_NAME
+    try:
+        return json.loads(path.read_text()) if path.is_file() else None
+    except json.JSONDecodeError:
+        return None
+
+
+def run_successes(run_dir: Path) -> int | None:
+    """Successes of a finished run (from its summary), None when it has not finished."""
+    summary = read_summary(run_dir)
+    return None if summary is None else int(summary["s"])
+
+
+def run_finished(run_dir: Path, key: str, quota: int) -> bool:
+    """A run is finished when its summary (written when the run ends) has this quota."""
+    summary = read_summary(run_dir)
+    return summary is not None and (summary.get("quota") or {}).get(key) == quota
+
+
 def read_manifest(out: str | Path) -> dict | None:
     """The folder's manifest (reproduce.json), None when it has none."""
     path = Path(out) / MANIFEST

@@ -253,7 +253,8 @@ def test_independent_runs_are_in_flight_at_once(cluster, tmp_path):
 def test_a_failing_run_is_one_line_the_others_finish_and_resume_completes(cluster, tmp_path):
     """The basket's empirical run fails (its robot cannot be built): one line says so, every
     other run finishes (the basket's best-achievable and discriminative ones too: they do not
-    need the empirical run), no report is written, and --resume runs what is left: the local backend's logs."""
+    need the empirical run), no report is written, and --resume runs what is left: the local
+    backend's logs."""
     from graspexp.reproduce import reproduce
     from tests.test_reproduce import _quick_config, make_fake
 
