@@ -279,9 +279,8 @@ def build_spec(
     """
     platform = platform or load_platform()
     spec = mujoco.MjSpec.from_file(str(WORLD_XML))
-    # With sleeping on, MuJoCo computes a static body's pose once: the static object's pose,
-    # which set_object_pose writes into the model, would then never move. Nothing in such a
-    # world could sleep anyway (the object is static, the robot is actuated).
+    # Sleeping makes MuJoCo compute a static body's pose once (set_object_pose's writes would
+    # be lost); nothing in such a world could sleep anyway (static object, actuated robot).
     _configure_world(spec, platform, floor_offset, sleep=not static_object)
     robot = mujoco.MjSpec.from_file(str(ROBOT_XML))
     _configure_robot(robot, platform)
