@@ -17,9 +17,9 @@ Two questions, answered from the logs of a reproduce folder:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
+from graspexp.config import DensitySection
 from graspexp.discriminative import FAILURE_CLASSES, SuccessModel, failures_key, validation
 from graspexp.errors import DensityError
 from graspexp.findings import num
@@ -70,13 +70,11 @@ def _verdict(obj: str, emp: RunData, dis: RunData) -> str:
 def _validation_rows(obj: str, by: Mapping[str, RunData], models: dict) -> list[list[str]]:
     init, emp = by["initial"], by["empirical"]
     config = ((by.get("discriminative") or emp).header or {}).get("config", {})
-    density = config.get("experiment", {}).get("density", {})
-    bw = {}
-    if density:
-        bw = {
-            "position_bandwidth": density["position_bandwidth_mm"] / 1000.0,
-            "orientation_bandwidth": math.radians(density["orientation_bandwidth_deg"]),
-        }
+    # The run's bandwidths, through the config's own model (its SI properties of the mm / deg
+    # keys); the paper's defaults for a log without a config.
+    density = DensitySection.model_validate(config.get("experiment", {}).get("density", {}))
+    bw = {"position_bandwidth": density.position_bandwidth,
+          "orientation_bandwidth": density.orientation_bandwidth}  # fmt: skip
     rows = []
     for failures in CHOICES:
         try:
