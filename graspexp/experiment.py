@@ -529,17 +529,7 @@ def evaluate(
         raise ConfigError("--best-achievable and --discriminative are two rows: run one at a time")
     if not path.is_file():
         raise GraspexpError(f"{path}: no empirical density; run `graspexp learn {obj}` first")
-    if discriminative:
-        if trials is not None:
-            raise ConfigError("--trials goes with --best-achievable; use --successes")
-        spec = RunSpec(
-            **_identity(obj), mode="discriminative", run_dir=root / "discriminative",
-            density_path=path, seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
-            successes=successes if successes is not None else cfg.evaluate.successes,
-            config=run_config, **_runner(runner),
-            success_model_path=ensure_success_model(obj, root, run_config),
-        )  # fmt: skip
-    elif best_achievable:
+    if best_achievable:
         if successes is not None:
             raise ConfigError("--best-achievable runs a number of --trials, not --successes")
         spec = RunSpec(
@@ -549,14 +539,16 @@ def evaluate(
             trials=trials if trials is not None else cfg.best_achievable.trials,
             config=run_config, **_runner(runner),
         )  # fmt: skip
-    else:
+    else:  # the empirical row, or the discriminative row with its quota and its success model
         if trials is not None:
             raise ConfigError("--trials goes with --best-achievable; use --successes")
+        mode = "discriminative" if discriminative else "empirical"
+        model = ensure_success_model(obj, root, run_config) if discriminative else None
         spec = RunSpec(
-            **_identity(obj), mode="empirical", run_dir=root / "empirical", density_path=path,
+            **_identity(obj), mode=mode, run_dir=root / mode, density_path=path,
             seed=seed, workers=workers, max_trials=cfg.evaluate.max_trials,
             successes=successes if successes is not None else cfg.evaluate.successes,
-            config=run_config, **_runner(runner),
+            config=run_config, **_runner(runner), success_model_path=model,
         )  # fmt: skip
     with open_backend(backend, address) as chosen:
         summary = run(spec, resume=resume, progress=progress, backend=chosen)
